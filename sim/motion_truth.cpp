@@ -121,6 +121,21 @@ PointState point_state(const SegmentState& s, const Vector3d& r_B) {
   return out;
 }
 
+void propagate_chain(const model::SkeletonModel& model, std::vector<SegmentState>& states) {
+  if (states.size() != static_cast<std::size_t>(model.segment_count())) {
+    throw std::invalid_argument(fmt::format("propagate_chain: {} states for a model of {} segments", states.size(),
+                                            model.segment_count()));
+  }
+  const std::vector<model::Segment>& segs = model.segments();
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    SegmentState& s = states[i];
+    s.w_G = s.q_GB * s.w_B;
+    if (i == 0) continue;
+    const SegmentState& P = states[segs[i].parent.slot()];
+    lever(P.p_G, P.v_G, P.a_G, P.q_GB, P.w_B, P.dw_B, segs[i].joint_offset_parent, s.p_G, s.v_G, s.a_G);
+  }
+}
+
 MotionTruth MotionTruth::from_file(const std::string& bvh_path, const SkeletonMapping& mapping,
                                    const MotionTruthOptions& options) {
   return from_clip(io::read_bvh(bvh_path, mapping.bvh_options()), mapping, options);

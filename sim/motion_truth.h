@@ -36,30 +36,13 @@
 #include "engine/time/timestamp.h"
 #include "io/bvh.h"
 #include "models/skeleton_model.h"
+#include "sim/kinematic_source.h"
 #include "sim/skeleton_mapping.h"
 #include "sim/trajectory.h"
 
 namespace kt::sim {
 
-// One segment at one time. G is NWU; B the segment frame (origin at its proximal joint centre).
-struct SegmentState {
-  Eigen::Vector3d p_G = Eigen::Vector3d::Zero();   // m, the segment origin
-  Eigen::Vector3d v_G = Eigen::Vector3d::Zero();   // m/s, d(p_G)/dt
-  Eigen::Vector3d a_G = Eigen::Vector3d::Zero();   // m/s^2, d(v_G)/dt: kinematic acceleration, gravity not included
-  Eigen::Quaterniond q_GB = Eigen::Quaterniond::Identity();  // body to global
-  Eigen::Vector3d w_B = Eigen::Vector3d::Zero();   // rad/s, body frame, d(q_GB)/dt = q_GB (0, w_B) / 2: a gyro on B
-  Eigen::Vector3d w_G = Eigen::Vector3d::Zero();   // rad/s, global frame, R_GB w_B
-  Eigen::Vector3d dw_B = Eigen::Vector3d::Zero();  // rad/s^2, d(w_B)/dt; the global one is R_GB dw_B
-};
-
-// A point fixed on a segment, r_B in its frame (a sensor site, a landmark): p = p_G + R r_B,
-// v = v_G + R (w_B x r_B), a = a_G + R (dw_B x r_B + w_B x (w_B x r_B)).
-struct PointState {
-  Eigen::Vector3d p_G = Eigen::Vector3d::Zero();  // m
-  Eigen::Vector3d v_G = Eigen::Vector3d::Zero();  // m/s
-  Eigen::Vector3d a_G = Eigen::Vector3d::Zero();  // m/s^2
-};
-PointState point_state(const SegmentState& segment, const Eigen::Vector3d& r_B);
+// SegmentState, PointState, point_state, propagate_chain: sim/kinematic_source.h.
 
 struct MotionTruthOptions {
   // The subject. mass, sex, foot_length and landmarks_measured are used as given; height and arm_span are replaced
@@ -86,7 +69,7 @@ struct TruthCalibration {
   model::PoseData pose;                  // the model at the calibration frame, shifted (q_GB exactly the pose's)
 };
 
-class MotionTruth {
+class MotionTruth : public KinematicSource {
  public:
   // Builds the truth. Errors: the mapping's names against the clip and the model (ConfigError naming the mapping
   // file and line, bind_mapping), a clip with fewer than kMinSplineSamples motion frames, an implausible estimated
@@ -98,12 +81,12 @@ class MotionTruth {
   static MotionTruth from_file(const std::string& bvh_path, const SkeletonMapping& mapping,
                                const MotionTruthOptions& options = {});
 
-  const model::SkeletonModel& model() const { return model_; }
+  const model::SkeletonModel& model() const override { return model_; }
   const TruthCalibration& calibration() const { return calibration_; }
   const SplineGrid& grid() const { return grid_; }
   int segment_count() const { return model_.segment_count(); }
   int sample_count() const { return grid_.sample_count(); }
-  double t_end_s() const { return grid_.t_end_s(); }  // the truth is defined on [0, t_end_s()]
+  double t_end_s() const override { return grid_.t_end_s(); }  // the truth is defined on [0, t_end_s()]
   int bvh_frame(int sample) const { return calibration_.motion_start_frame + sample; }
   const std::string& source() const { return source_; }  // the clip's file name
   // The model landmarks that touch the floor (the mapping's model_landmarks.floor: heels and toe tips).
@@ -120,7 +103,7 @@ class MotionTruth {
 
   // Every segment at time t_s (s): resizes `out` only when its size is not segment_count(), so a reused vector
   // makes this allocation-free.
-  void evaluate(double t_s, std::vector<SegmentState>& out) const;
+  void evaluate(double t_s, std::vector<SegmentState>& out) const override;
 
  private:
   explicit MotionTruth(model::SkeletonModel model) : model_(std::move(model)) {}
