@@ -45,7 +45,11 @@ const config::Schema<SessionOptions>& session_options_schema() {
                {"npose", "tpose", "none"})
           .add("calibration_s", &O::calibration_s, "s", "static time in the calibration pose", {0.0, 1e6})
           .add("transition_s", &O::transition_s, "s", "calibration pose to the clip's first frame", {0.0, 1e6})
-          .add("ramp_s", &O::ramp_s, "s", "the clip's time-warp ramp from rest to its own speed", {0.0, 1e6});
+          .add("ramp_s", &O::ramp_s, "s", "the clip's time-warp ramp from rest to its own speed", {0.0, 1e6})
+          .add("until", &O::until,
+               "clip: the session ends with the clip; path: the body slows to rest and holds its last pose until "
+               "the path ends",
+               {"clip", "path"});
   return s;
 }
 
@@ -146,6 +150,20 @@ SessionTruth::SessionTruth(const KinematicSource& clip, const SessionOptions& op
     t_m = 0.5 * (lo + hi) * ramp;
   }
   t_end_ = t_motion_ + t_m;
+  if (options_.until == "path" && path_ && path_->duration_s() > t_m) {
+    // The stop ramp mirrors the start ramp: tau' = 1 - S5((t_m - t_clip) / T_r) reaches tau = t_clip at rest at
+    // t_m = t_clip + T_r (the start ramp lags T_r / 2, the stop ramp catches up T_r / 2).
+    if (!(ramp > 0.0) || t_clip < ramp) {
+      throw std::invalid_argument(fmt::format(
+          "SessionTruth: session.until path needs a clip of at least ramp_s = {} s to slow to rest (the clip lasts {} "
+          "s)", ramp, t_clip));
+    }
+    t_hold_ = t_clip;
+    phases_.push_back({"motion", t_motion_, t_motion_ + t_clip + ramp});
+    t_end_ = t_motion_ + std::max(path_->duration_s(), t_clip + ramp);
+    if (t_end_ > t_motion_ + t_clip + ramp) phases_.push_back({"hold", t_motion_ + t_clip + ramp, t_end_});
+    return;
+  }
   phases_.push_back({"motion", t_motion_, t_end_});
 }
 
@@ -162,6 +180,17 @@ void SessionTruth::warp(double t_m, double& tau, double& dtau, double& ddtau) co
   tau = ramp * smoothstep5_integral(t_m / ramp);
   dtau = s;
   ddtau = ds / ramp;
+  if (t_hold_ >= 0.0 && t_m > t_hold_) {  // the stop ramp, then rest at the clip's end
+    const double u = (t_m - t_hold_) / ramp;
+    smoothstep5(u, s, ds, dds);
+    tau = (t_hold_ - 0.5 * ramp) + std::min(t_m - t_hold_, ramp) - ramp * smoothstep5_integral(std::min(u, 1.0));
+    dtau = 1.0 - s;
+    ddtau = -ds / ramp;
+    if (u >= 1.0) {
+      tau = t_hold_;
+      dtau = ddtau = 0.0;
+    }
+  }
 }
 
 double SessionTruth::clip_time(double t_s) const {

@@ -48,6 +48,10 @@ struct SessionOptions {
   double calibration_s = 3.0;              // s, static in the calibration pose (>= 0)
   double transition_s = 2.0;               // s, calibration pose to the clip's first frame (> 0 unless none)
   double ramp_s = 1.0;                     // s, the clip's time-warp ramp from rest (> 0 unless none)
+  // clip: the session ends with the clip. path: when a path outlasts the clip, the clip slows to rest over ramp_s
+  // at its end (the mirror of the start ramp) and the body holds its last pose while the path carries it on to the
+  // path's end (a skier's tuck, a skater's glide): phase "hold". Needs a clip of at least ramp_s.
+  std::string until = "clip";
 };
 const config::Schema<SessionOptions>& session_options_schema();
 // Reads the map `node` (e.g. `session:` of a scene file) into `out`; ConfigError at file:line:key for an unknown
@@ -57,7 +61,7 @@ void load_session_options(const YAML::Node& node, const std::string& file, Sessi
 std::string validate(const SessionOptions& options);
 
 struct SessionPhase {
-  std::string label;  // "npose" | "tpose" | "transition" | "motion"
+  std::string label;  // "npose" | "tpose" | "transition" | "motion" | "hold"
   double t_start_s = 0.0;
   double t_end_s = 0.0;
 };
@@ -96,6 +100,7 @@ class SessionTruth : public KinematicSource {
   std::optional<Path> path_;
   std::vector<SessionPhase> phases_;
   double t_cal_ = 0.0, t_motion_ = 0.0, t_end_ = 0.0;
+  double t_hold_ = -1.0;  // motion time at which the stop ramp starts (the clip's end); < 0: no stop ramp
   double heading_ = 0.0;
   Eigen::Vector3d o_G_ = Eigen::Vector3d::Zero();      // the root's horizontal start (z = 0)
   Eigen::Vector3d drift_G_ = Eigen::Vector3d::Zero();  // m/s, the clip's straight-line horizontal drift

@@ -136,6 +136,9 @@ std::vector<Case> cases() {
     c.push_back({std::string("tpose, ") + p, options("tpose"), load_path_file(default_path_preset(p))});
   }
   c.push_back({"none, walk_square", options("none"), load_path_file(default_path_preset("walk_square"))});
+  SessionOptions hold = options("tpose");
+  hold.until = "path";
+  c.push_back({"tpose, ski_slope, until path", hold, load_path_file(default_path_preset("ski_slope"))});
   return c;
 }
 
@@ -176,10 +179,54 @@ TEST(SessionTruth, ContinuousAtEveryPhaseBoundary) {
   }
 }
 
+// until: path. The clip slows to rest at its end (the stop ramp mirrors the start ramp), the body then holds its last
+// pose while the path carries it to the path's end: the session lasts the path, and in the hold phase the body is
+// rigid relative to the path (every segment's velocity is the carry's, the clip time stays at the clip's end).
+TEST(SessionTruth, UntilPathHoldsTheLastPoseToThePathsEnd) {
+  const Path path = load_path_file(default_path_preset("ski_slope"));
+  SessionOptions o = options("npose");
+  o.until = "path";
+  const SessionTruth s(walk(), o, path);
+  ASSERT_GT(path.duration_s(), walk().t_end_s() + 1.0);  // the case this option is for
+  EXPECT_NEAR(s.t_end_s(), s.motion_start_s() + path.duration_s(), 1e-9);
+  ASSERT_EQ(s.phases().back().label, "hold");
+  const SessionPhase motion = s.phases()[s.phases().size() - 2];
+  EXPECT_EQ(motion.label, "motion");
+  EXPECT_NEAR(motion.t_end_s - motion.t_start_s, walk().t_end_s() + o.ramp_s, 1e-12);
+  EXPECT_NEAR(s.clip_time(motion.t_end_s), walk().t_end_s(), 1e-12);
+  EXPECT_NEAR(s.clip_time(s.t_end_s()), walk().t_end_s(), 1e-12);
+  // Monotone clip time that never passes the clip's end.
+  double last = 0.0;
+  for (int k = 0; k <= 400; ++k) {
+    const double tau = s.clip_time(s.t_end_s() * k / 400.0);
+    EXPECT_GE(tau, last - 1e-15);
+    EXPECT_LE(tau, walk().t_end_s() + 1e-12);
+    last = tau;
+  }
+  // In the hold, the relative pose is frozen: the joint rotations equal those of the clip's last frame.
+  std::vector<SegmentState> h1, h2, end;
+  s.evaluate(0.5 * (s.phases().back().t_start_s + s.t_end_s()), h1);
+  s.evaluate(s.t_end_s(), h2);
+  walk().evaluate(walk().t_end_s(), end);
+  for (std::size_t i = 1; i < h1.size(); ++i) {
+    const std::size_t parent = s.model().segments()[i].parent.slot();
+    const Quaterniond r1 = h1[parent].q_GB.conjugate() * h1[i].q_GB;
+    const Quaterniond r2 = h2[parent].q_GB.conjugate() * h2[i].q_GB;
+    const Quaterniond r0 = end[parent].q_GB.conjugate() * end[i].q_GB;
+    EXPECT_LT(math::angle(r1.conjugate() * r0), 1e-9) << i;
+    EXPECT_LT(math::angle(r2.conjugate() * r0), 1e-9) << i;
+  }
+  // A clip shorter than the ramp cannot slow down: a clear error.
+  SessionOptions long_ramp = o;
+  long_ramp.ramp_s = walk().t_end_s() + 1.0;
+  EXPECT_THROW(SessionTruth(walk(), long_ramp, path), std::invalid_argument);
+}
+
 // Every derivative is exact: central differences of p, v, q and w_B against v, a, w_B and dw_B on a grid across all
 // phases, at h = 1e-5 s and 1e-6 s. An exact derivative leaves only the truncation error h^2 f3 / 6 (the clip's
 // jerk and angular jerk at heel strike make it ~1e-5 relative at h = 1e-5), which falls 100x with h; a wrong
-// derivative would leave a floor that does not fall. Rounding at h = 1e-6: 1e-16 |p| / h ~ 1e-8 (|p| < 1e2 m).
+// derivative would leave a floor that does not fall. Rounding at h = 1e-6: 1e-16 |p| / h ~ 1e-7 (|p| < 1e3 m: the
+// ski slope held to the path's end runs 600 m), so below 1e-7 the ratio test is waived.
 Mismatch fd_mismatch(const SessionTruth& s, double h) {
   Mismatch worst;
   std::vector<SegmentState> a, b, x, fd;
@@ -207,7 +254,7 @@ TEST(SessionTruth, DerivativesAreExactInEveryPhase) {
     std::printf("%-22s FD mismatch at h = 1e-5 / 1e-6 s: v %.1e / %.1e, a %.1e / %.1e, w %.1e / %.1e, "
                 "dw %.1e / %.1e\n",
                 c.name.c_str(), m1.v, m2.v, m1.a, m2.a, m1.w, m2.w, m1.dw, m2.dw);
-    const auto converges = [](double e1, double e2) { return e2 < 1e-6 && (e2 < 1e-8 || e1 / e2 > 30.0); };
+    const auto converges = [](double e1, double e2) { return e2 < 1e-6 && (e2 < 1e-7 || e1 / e2 > 30.0); };
     EXPECT_TRUE(converges(m1.v, m2.v)) << c.name;
     EXPECT_TRUE(converges(m1.a, m2.a)) << c.name;
     EXPECT_TRUE(converges(m1.w, m2.w)) << c.name;
