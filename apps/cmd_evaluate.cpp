@@ -3,12 +3,19 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <stdexcept>
 
+#include <fstream>
+
 #include "apps/commands.h"
 #include "apps/orient_pipeline.h"
+#include "eval/body_metrics.h"
+#include "io/body_kinematics.h"
+#include "io/csv.h"
 #include "io/orientation_csv.h"
+#include "models/skeleton_model.h"
 
 namespace kt::app {
 
@@ -23,6 +30,102 @@ int run_evaluate_orientation(const EvaluateOptions& o) {
              e.inclination_rmse_deg, e.n_scored);
   if (e.n_skipped_invalid_ref > 0)
     spdlog::info("{} movement rows skipped: the reference is NaN there", e.n_skipped_invalid_ref);
+  return 0;
+}
+
+namespace {
+
+io::BodyKinematics read_body(const std::string& path, const char* what) {
+  io::BodyKinematicsReadReport rep;
+  io::BodyKinematics b = io::read_body_kinematics(path, &rep);
+  for (const std::string& w : rep.warnings) spdlog::warn("{}: {}", what, w);
+  return b;
+}
+
+// A number for the table: "-" when it is not defined.
+std::string cell(double x, int decimals, int width) {
+  return std::isfinite(x) ? fmt::format("{:>{}.{}f}", x, width, decimals) : fmt::format("{:>{}}", "-", width);
+}
+
+}  // namespace
+
+int run_evaluate_body(const EvaluateBodyOptions& o) {
+  const io::BodyKinematics truth = read_body(o.truth_path, "truth");
+  const io::BodyKinematics est = read_body(o.est_path, "estimate");
+  std::string model_path = o.model_path;
+  if (model_path.empty()) {
+    const std::string name = !truth.model.empty() ? truth.model : est.model;
+    if (name.empty())
+      throw io::FormatError(o.truth_path, 0, "the file names no model (suit.model): give one with --model");
+    model_path = model::default_model_path(name);
+    if (!fs::exists(model_path)) {
+      throw io::FormatError(o.truth_path, 0,
+                            fmt::format("model '{}': no bundled model file {} (give one with --model)", name,
+                                        model_path));
+    }
+  }
+  const model::SkeletonModel m = model::SkeletonModel::load(model_path, truth.body);
+  eval::BodyMetricsOptions opt;
+  opt.phase = o.phase;
+  eval::BodyMetrics r;
+  try {
+    r = eval::evaluate_body(truth, est, m, opt);
+  } catch (const std::invalid_argument& e) {  // nothing in common: bad input, named by the files
+    throw io::FormatError(o.est_path, 0, fmt::format("against {}: {}", o.truth_path, e.what()));
+  }
+  for (const std::string& n : r.notes) spdlog::info("{}", n);
+
+  fmt::print("Body kinematics accuracy: {} against {} (phase {}, {} of {} estimate samples, {:.3f} .. {:.3f} s)\n",
+             o.est_path, o.truth_path, r.phase, r.scored_samples, r.estimate_samples, r.window_start_s,
+             r.window_end_s);
+  fmt::print("{:<16} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>10}\n", "segment", "total", "heading", "incl",
+             "pos_rmse", "pos_max", "rel_rmse", "rel_max");
+  fmt::print("{:<16} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>10}\n", "", "deg", "deg", "deg", "m", "m", "m", "m");
+  for (const eval::SegmentMetrics& s : r.segments) {
+    fmt::print("{:<16} {} {} {} {} {} {} {}\n", s.name, cell(s.orientation_total_rmse_deg, 3, 9),
+               cell(s.orientation_heading_rmse_deg, 3, 9), cell(s.orientation_inclination_rmse_deg, 3, 9),
+               cell(s.position_rmse_m, 4, 10), cell(s.position_max_m, 4, 10), cell(s.relative_position_rmse_m, 4, 10),
+               cell(s.relative_position_max_m, 4, 10));
+  }
+  if (!r.joints.empty()) {
+    fmt::print("\n{:<18} {:<4} {}\n", "joint", "seq", "angle RMSE per DOF (deg)");
+    for (const eval::JointMetrics& j : r.joints) {
+      std::string dofs;
+      for (std::size_t d = 0; d < 3; ++d) {
+        dofs += fmt::format("  {}:{}={}", j.axis[d], j.dof_names[d].empty() ? "-" : j.dof_names[d],
+                            cell(j.rmse_deg[d], 3, 0));
+      }
+      fmt::print("{:<18} {:<4}{}\n", j.name, j.sequence, dofs);
+    }
+  }
+  if (!r.contacts.empty()) {
+    fmt::print("\n{:<16} {:>7} {:>7} {:>7} {:>7} {:>10} {:>8}\n", "contact", "tp", "fp", "fn", "tn", "precision",
+               "recall");
+    std::vector<eval::ContactCounts> rows = r.contacts;
+    rows.push_back(r.contacts_overall);
+    for (const eval::ContactCounts& c : rows) {
+      fmt::print("{:<16} {:>7} {:>7} {:>7} {:>7} {} {}\n", c.name, c.tp, c.fp, c.fn, c.tn, cell(c.precision(), 3, 10),
+                 cell(c.recall(), 3, 8));
+    }
+  }
+  fmt::print("\nSUMMARY orientation {} deg (heading {}, inclination {}), position {} m (relative {} m), joint angles "
+             "{} deg, drift {} % at the end / {} % mean over {} m, CoM {} m ({})\n",
+             cell(r.orientation_total_rmse_deg, 3, 0), cell(r.orientation_heading_rmse_deg, 3, 0),
+             cell(r.orientation_inclination_rmse_deg, 3, 0), cell(r.position_rmse_m, 4, 0),
+             cell(r.relative_position_rmse_m, 4, 0), cell(r.joint_angle_rmse_deg, 3, 0),
+             cell(r.drift_end_percent, 3, 0), cell(r.drift_mean_percent, 3, 0), cell(r.root_path_length_m, 2, 0),
+             cell(r.com_rmse_m, 4, 0), r.com_source.empty() ? "not scored" : r.com_source);
+  if (!o.json_path.empty()) {
+    nlohmann::json j = eval::to_json(r);
+    j["truth"] = o.truth_path;
+    j["estimate"] = o.est_path;
+    j["model"] = m.name();
+    std::ofstream f(o.json_path);
+    if (!f) throw io::FileError(o.json_path, "cannot open for writing");
+    f << j.dump(2) << "\n";
+    if (!f) throw io::FileError(o.json_path, "write failed");
+    spdlog::info("metrics written to {}", o.json_path);
+  }
   return 0;
 }
 

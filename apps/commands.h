@@ -28,6 +28,17 @@ struct EvaluateOptions {
 };
 int run_evaluate_orientation(const EvaluateOptions& o);
 
+// kinetrack evaluate body: full-body metrics of an estimate (.ktr with body kinematics) against a truth file
+// (docs/body_kinematics.md): a table on stdout, the same numbers as JSON when json_path is set.
+struct EvaluateBodyOptions {
+  std::string truth_path;
+  std::string est_path;
+  std::string json_path;        // "" = no JSON
+  std::string phase = "motion";  // a truth phase label, or "all"
+  std::string model_path;       // "" = the truth's model (suit.model) from models/
+};
+int run_evaluate_body(const EvaluateBodyOptions& o);
+
 // kinetrack demo / evaluate broad: orient every *_imu.csv of a folder that has a matching *_ref.csv and print the
 // accuracy table. Writes the estimates to out_dir when it is not empty.
 struct BroadOptions {

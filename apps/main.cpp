@@ -68,6 +68,13 @@ int main(int argc, char** argv) {
   c_eval_o->add_option("--est-frame", est_frame, "global frame of the estimate (orient --frame): nwu|enu|ned")
       ->transform(kFrameNames)
       ->capture_default_str();
+  kt::app::EvaluateBodyOptions evb;
+  auto* c_eval_body = c_eval->add_subcommand("body", "Full-body metrics: segments, joint angles, drift, CoM, contacts");
+  c_eval_body->add_option("--truth", evb.truth_path, "truth body kinematics (.ktr)")->required();
+  c_eval_body->add_option("--est", evb.est_path, "estimated body kinematics (.ktr)")->required();
+  c_eval_body->add_option("--json", evb.json_path, "write the metrics as JSON to this file");
+  c_eval_body->add_option("--phase", evb.phase, "truth phase to score (motion, ...) or all")->capture_default_str();
+  c_eval_body->add_option("--model", evb.model_path, "model YAML (default: the truth's model, scaled to its body)");
   kt::app::BroadOptions broad;
   auto* c_eval_b = c_eval->add_subcommand("broad", "Orient and score every NN_*_imu.csv / NN_*_ref.csv pair of a folder");
   c_eval_b->add_option("--dir", broad.dir, "folder with BROAD-style trials")->required();
@@ -140,6 +147,7 @@ int main(int argc, char** argv) {
     if (*c_orient) return kt::app::run_orient(orient);
     if (*c_eval_o) return kt::app::run_evaluate_orientation(ev);
     if (*c_eval_b) return kt::app::run_broad_table(broad);
+    if (*c_eval_body) return kt::app::run_evaluate_body(evb);
     if (*c_config) {
       if (!dump) {
         fmt::print("{}", c_config->help());
@@ -155,6 +163,9 @@ int main(int argc, char** argv) {
     spdlog::error("configuration: {}", e.what());
     return 2;
   } catch (const kt::io::FormatError& e) {
+    spdlog::error("input: {}", e.what());
+    return 2;
+  } catch (const kt::io::FileError& e) {  // a missing or unreadable input file is bad input too
     spdlog::error("input: {}", e.what());
     return 2;
   } catch (const std::exception& e) {

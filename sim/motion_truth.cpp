@@ -319,25 +319,27 @@ void MotionTruth::evaluate(double t_s, std::vector<SegmentState>& out) const {
   }
 }
 
-SampledTruth sample_truth(const MotionTruth& truth, double rate_hz) {
+io::BodyKinematics sample_truth(const MotionTruth& truth, double rate_hz) {
   if (!std::isfinite(rate_hz) || !(rate_hz > 0.0)) {
     throw std::invalid_argument(fmt::format("sample_truth: rate {} Hz must be finite and positive", rate_hz));
   }
-  SampledTruth st;
+  const model::SkeletonModel& m = truth.model();
+  io::BodyKinematics st;
+  st.model = m.name();
+  st.body = m.body();
   st.rate_hz = rate_hz;
-  for (const model::Segment& s : truth.model().segments()) st.segment_names.push_back(s.name);
+  for (const model::Segment& s : m.segments()) st.segment_names.push_back(s.name);
   const Timestamp end = Timestamp::from_seconds(truth.t_end_s());
-  for (std::int64_t k = 0;; ++k) {
-    const Timestamp tk = Timestamp::from_seconds(static_cast<double>(k) / rate_hz);
-    if (tk > end) break;
-    st.t.push_back(tk);
-  }
-  const std::size_t total = st.t.size() * st.segment_names.size();
-  for (auto* v : {&st.p_G, &st.v_G, &st.a_G, &st.w_B, &st.w_G, &st.dw_B}) v->resize(total);
-  st.q_GB.resize(total);
+  int n = 0;
+  while (Timestamp::from_seconds(static_cast<double>(n) / rate_hz) <= end) ++n;
+  st.resize(n, true);
   std::vector<SegmentState> states;
-  for (int k = 0; k < st.sample_count(); ++k) {
-    truth.evaluate(st.t[static_cast<std::size_t>(k)].seconds(), states);
+  const double total_mass = m.total_mass();
+  for (int k = 0; k < n; ++k) {
+    const auto ks = static_cast<std::size_t>(k);
+    st.t[ks] = Timestamp::from_seconds(static_cast<double>(k) / rate_hz);
+    truth.evaluate(st.t[ks].seconds(), states);
+    Vector3d cp = Vector3d::Zero(), cv = Vector3d::Zero(), ca = Vector3d::Zero();
     for (int i = 0; i < st.segment_count(); ++i) {
       const SegmentState& s = states[static_cast<std::size_t>(i)];
       const std::size_t at = st.index(k, i);
@@ -345,10 +347,19 @@ SampledTruth sample_truth(const MotionTruth& truth, double rate_hz) {
       st.v_G[at] = s.v_G;
       st.a_G[at] = s.a_G;
       st.q_GB[at] = s.q_GB;
-      st.w_B[at] = s.w_B;
       st.w_G[at] = s.w_G;
-      st.dw_B[at] = s.dw_B;
+      st.dw_G[at] = s.q_GB * s.dw_B;
+      // The segment's CoM is a point fixed on it: its exact p, v, a.
+      const model::SegmentIndex si(i);
+      const double mass = m.segment_mass(si);
+      const PointState c = point_state(s, m.segment(si).com_B);
+      cp += mass * c.p_G;
+      cv += mass * c.v_G;
+      ca += mass * c.a_G;
     }
+    st.com_p_G[ks] = cp / total_mass;
+    st.com_v_G[ks] = cv / total_mass;
+    st.com_a_G[ks] = ca / total_mass;
   }
   return st;
 }

@@ -34,6 +34,7 @@
 #include <vector>
 
 #include "engine/time/timestamp.h"
+#include "io/body_kinematics.h"
 #include "io/bvh.h"
 #include "models/skeleton_model.h"
 #include "sim/kinematic_source.h"
@@ -121,25 +122,13 @@ class MotionTruth : public KinematicSource {
   std::vector<std::string> warnings_;
 };
 
-// The truth sampled at a fixed rate: a struct of arrays for evaluation and the recording format. Sample k is at
-// t[k] = k / rate_hz (rounded to the ns; the values are those at exactly t[k]) for every t[k] <= t_end_s(). Arrays
-// are sample-major: the value of segment i at sample k is at [k * segment_count + i].
-struct SampledTruth {
-  double rate_hz = 0.0;
-  std::vector<std::string> segment_names;  // model order
-  std::vector<Timestamp> t;                // session clock, t = 0 at the motion start frame
-  std::vector<Eigen::Vector3d> p_G, v_G, a_G;
-  std::vector<Eigen::Quaterniond> q_GB;
-  std::vector<Eigen::Vector3d> w_B, w_G, dw_B;
-
-  int segment_count() const { return static_cast<int>(segment_names.size()); }
-  int sample_count() const { return static_cast<int>(t.size()); }
-  std::size_t index(int sample, int segment) const {
-    return static_cast<std::size_t>(sample) * segment_names.size() + static_cast<std::size_t>(segment);
-  }
-};
-// std::invalid_argument for a rate that is not finite and positive.
-SampledTruth sample_truth(const MotionTruth& truth, double rate_hz);
+// The truth sampled at a fixed rate as body kinematics (io/body_kinematics.h: the truth file's content): sample k is
+// at t[k] = k / rate_hz (rounded to the ns; the values are those at exactly t[k]) for every t[k] <= t_end_s(). The
+// model name and body dimensions are the truth model's; segments in model order; w_G and dw_G = R_GB dw_B in G; the
+// centre of mass (p, v, a) from the segment masses and CoM offsets (model::centre_of_mass and its exact
+// derivatives through point_state). Contacts and events are left empty (they are the contact truth's and the
+// session's). std::invalid_argument for a rate that is not finite and positive.
+io::BodyKinematics sample_truth(const MotionTruth& truth, double rate_hz);
 
 // Plausibility statistics of a truth, evaluated at the clip's sample times.
 struct TruthStats {

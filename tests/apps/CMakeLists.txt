@@ -31,3 +31,17 @@ set_tests_properties(cli.demo PROPERTIES PASS_REGULAR_EXPRESSION "32_attached_ma
 # kinetrack info on a file that is not a recording: the error names the file and the byte offset.
 add_test(NAME cli.info_not_a_recording COMMAND kinetrack info ${FIX}/bad_key.yaml)
 set_tests_properties(cli.info_not_a_recording PROPERTIES PASS_REGULAR_EXPRESSION "bad_key.yaml: byte 0: ")
+
+# kinetrack evaluate body: truth against itself (~0), against known offsets (5 deg, 2 cm), and clear errors for a
+# missing file and a file without segment streams. kt_body_fixtures writes the .ktr inputs.
+add_executable(kt_body_fixtures body_fixtures.cpp)
+target_link_libraries(kt_body_fixtures PRIVATE kinetrack_sim)
+target_include_directories(kt_body_fixtures PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(kt_body_fixtures PRIVATE KINETRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+kinetrack_warnings(kt_body_fixtures)
+foreach(check evaluate_body_self evaluate_body_offset evaluate_body_errors)
+  add_test(NAME cli.${check}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_check.sh ${KT} ${PROJECT_SOURCE_DIR} ${check}
+                   $<TARGET_FILE:kt_body_fixtures>)
+  set_tests_properties(cli.${check} PROPERTIES SKIP_RETURN_CODE 77)
+endforeach()

@@ -61,5 +61,53 @@ case "$check" in
     theirs="$(/usr/bin/python3 "$scorer" "$excerpt"_ref.csv "$tmp/est.csv")"
     echo "kinetrack: $ours"; echo "scorer:    $theirs"
     [ "$ours" = "$theirs" ] ;;
+  evaluate_body_self|evaluate_body_offset|evaluate_body_errors)
+    # kinetrack evaluate body on files written by kt_body_fixtures (argument 4): the walk truth at 60 Hz.
+    fixtures="${4:?kt_body_fixtures path}"
+    command -v python3 > /dev/null || { echo "skip: no python3 to read the JSON"; exit 77; }
+    "$fixtures" "$tmp"
+    # py EXPR: evaluates EXPR with d = the JSON report; fails the check when it is false.
+    py() { python3 -c "import json,sys; d=json.load(open('$tmp/m.json')); sys.exit(0 if ($1) else 1)" || { echo "failed: $1"; exit 1; }; }
+    seg() { echo "[s for s in d['segments'] if s['name']=='$1'][0]"; }
+    case "$check" in
+      evaluate_body_self)
+        "$kt" evaluate body --truth "$tmp/truth.ktr" --est "$tmp/truth.ktr" --json "$tmp/m.json" | tee "$tmp/out.txt"
+        grep -q "^SUMMARY" "$tmp/out.txt"
+        grep -q "^RightLowerLeg" "$tmp/out.txt"
+        py "d['summary']['orientation_total_rmse_deg'] < 1e-9 and d['summary']['position_rmse_m'] < 1e-12"
+        py "d['summary']['joint_angle_rmse_deg'] < 1e-9 and d['summary']['drift']['end_percent'] < 1e-9"
+        py "d['summary']['centre_of_mass']['source'] == 'files' and d['summary']['centre_of_mass']['rmse_m'] < 1e-12"
+        py "len(d['segments']) == 23 and len(d['joints']) == 22 and d['window']['phase'] == 'motion'"
+        py "d['summary']['drift']['path_length_m'] > 1.0" ;;
+      evaluate_body_offset)
+        # 5 deg about the shank's Z: 5 deg total there, 5 deg knee flexion error; 2 cm on the hand, absolute and
+        # relative to the pelvis; the other segments exact (1e-9 deg, 1e-12 m: rounding).
+        "$kt" evaluate body --truth "$tmp/truth.ktr" --est "$tmp/offset.ktr" --json "$tmp/m.json" --phase all
+        py "abs($(seg RightLowerLeg)['orientation_total_rmse_deg'] - 5.0) < 1e-9"
+        py "abs($(seg LeftHand)['position_rmse_m'] - 0.02) < 1e-12 and abs($(seg LeftHand)['relative_position_rmse_m'] - 0.02) < 1e-12"
+        py "$(seg Pelvis)['orientation_total_rmse_deg'] < 1e-9 and $(seg Pelvis)['position_rmse_m'] < 1e-12"
+        # The ankle (the shank is its proximal segment: R_z(-5) R_z(a) R_x(b) R_y(c)) sees exactly 5 deg of
+        # dorsiflexion error; the knee (distal: R_z(a) R_x(b) R_y(c) R_z(5)) about 5 deg of flexion, coupled with its
+        # few degrees of ab/adduction and rotation into the other DOFs (0.1 deg).
+        py "abs([j for j in d['joints'] if j['name']=='jRightAnkle'][0]['dofs'][0]['rmse_deg'] - 5.0) < 1e-9"
+        py "abs([j for j in d['joints'] if j['name']=='jRightKnee'][0]['dofs'][0]['rmse_deg'] - 5.0) < 0.1"
+        py "[j for j in d['joints'] if j['name']=='jRightKnee'][0]['dofs'][0]['name'] == 'flexion'"
+        py "d['summary']['centre_of_mass']['source'] == 'model' and 0 < d['summary']['centre_of_mass']['rmse_m'] < 1e-3"
+        py "d['window']['phase'] == 'all' and d['estimate'].endswith('offset.ktr')" ;;
+      evaluate_body_errors)
+        # A missing file and a file without segment streams: exit 2, the message names the file and the problem.
+        set +e
+        "$kt" evaluate body --truth "$tmp/missing.ktr" --est "$tmp/truth.ktr" 2> "$tmp/log"; rc=$?
+        set -e
+        cat "$tmp/log"
+        [ "$rc" = 2 ]
+        grep -q "missing.ktr" "$tmp/log"
+        set +e
+        "$kt" evaluate body --truth "$tmp/truth.ktr" --est "$tmp/imu_only.ktr" 2> "$tmp/log"; rc=$?
+        set -e
+        cat "$tmp/log"
+        [ "$rc" = 2 ]
+        grep -q "imu_only.ktr: no segment_kinematics stream" "$tmp/log" ;;
+    esac ;;
   *) echo "unknown check $check"; exit 2 ;;
 esac

@@ -1,1 +1,2 @@
 kinetrack_test(eval_test SOURCES orientation_metrics_test.cpp DEPS kinetrack_eval)
+kinetrack_test(body_metrics_test SOURCES body_metrics_test.cpp DEPS kinetrack_eval)

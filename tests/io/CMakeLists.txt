@@ -2,3 +2,4 @@ kinetrack_test(io_test SOURCES imu_csv_test.cpp orientation_csv_test.cpp DEPS ki
 kinetrack_test(bvh_test SOURCES bvh_test.cpp DEPS kinetrack_io)
 kinetrack_test(recording_test SOURCES recording_test.cpp DEPS kinetrack_io)
 kinetrack_test(import_test SOURCES import_test.cpp DEPS kinetrack_io)
+kinetrack_test(body_kinematics_test SOURCES body_kinematics_test.cpp DEPS kinetrack_io)

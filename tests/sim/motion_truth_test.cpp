@@ -258,21 +258,61 @@ TEST(MotionTruthCmu, EvaluationIsAllocationFreeAndFast) {
 
 TEST(MotionTruthCmu, SampledExport) {
   const MotionTruth& t = cmu_truth();
-  const SampledTruth st = sample_truth(t, 240.0);
+  const io::BodyKinematics st = sample_truth(t, 240.0);
+  EXPECT_EQ(st.model, "human23");
+  EXPECT_EQ(st.body.height, t.model().body().height);
+  EXPECT_EQ(st.body.arm_span, t.model().body().arm_span);
+  EXPECT_EQ(st.rate_hz, 240.0);
   EXPECT_EQ(st.segment_count(), 23);
   EXPECT_EQ(st.segment_names.front(), "Pelvis");
   EXPECT_EQ(st.sample_count(), static_cast<int>(std::floor(t.t_end_s() * 240.0 + 1e-9)) + 1);
   ASSERT_EQ(st.p_G.size(), static_cast<std::size_t>(st.sample_count() * 23));
+  EXPECT_EQ(st.check(), "");
+  ASSERT_TRUE(st.has_com());
+  EXPECT_FALSE(st.has_contacts());
   std::vector<SegmentState> s;
+  model::PoseData pose(t.model());
   for (const int k : {0, 1, 100, st.sample_count() - 1}) {
-    EXPECT_EQ(st.t[static_cast<std::size_t>(k)].ns, static_cast<std::int64_t>(std::llround(k / 240.0 * 1e9)));
-    t.evaluate(st.t[static_cast<std::size_t>(k)].seconds(), s);
+    const auto ks = static_cast<std::size_t>(k);
+    EXPECT_EQ(st.t[ks].ns, static_cast<std::int64_t>(std::llround(k / 240.0 * 1e9)));
+    t.evaluate(st.t[ks].seconds(), s);
     for (int i = 0; i < 23; ++i) {
       const std::size_t at = st.index(k, i);
-      EXPECT_EQ(st.p_G[at], s[static_cast<std::size_t>(i)].p_G);
-      EXPECT_EQ(st.dw_B[at], s[static_cast<std::size_t>(i)].dw_B);
-      EXPECT_EQ(st.q_GB[at].coeffs(), s[static_cast<std::size_t>(i)].q_GB.coeffs());
+      const SegmentState& x = s[static_cast<std::size_t>(i)];
+      EXPECT_EQ(st.p_G[at], x.p_G);
+      EXPECT_EQ(st.v_G[at], x.v_G);
+      EXPECT_EQ(st.a_G[at], x.a_G);
+      EXPECT_EQ(st.w_G[at], x.w_G);
+      EXPECT_EQ(st.q_GB[at].coeffs(), x.q_GB.coeffs());
+      // dw_G is the body-frame angular acceleration rotated to G (d(R w_B)/dt = R dw_B).
+      EXPECT_LT((st.dw_G[at] - x.q_GB * x.dw_B).norm(), 1e-12);
+      pose.q_GB[static_cast<std::size_t>(i)] = x.q_GB;
+      pose.p_G[static_cast<std::size_t>(i)] = x.p_G;
     }
+    // The centre of mass is the model's (1e-12 m: the same sums in another order).
+    EXPECT_LT((st.com_p_G[ks] - model::centre_of_mass(t.model(), pose)).norm(), 1e-12);
+  }
+  // The CoM velocity and acceleration are the derivatives of the model's CoM of the continuous truth: central
+  // differences (truncation e^2 |d3p| / 6 with e = 1e-5 s for v; e^2 |d4p| / 12 with e = 1e-4 s for a, whose
+  // rounding is 1e-16 / e^2 = 1e-8 m/s^2).
+  const auto com_at = [&](double time) {
+    t.evaluate(time, s);
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      pose.q_GB[i] = s[i].q_GB;
+      pose.p_G[i] = s[i].p_G;
+    }
+    return Vector3d(model::centre_of_mass(t.model(), pose));
+  };
+  for (const int k : {100, st.sample_count() / 2, st.sample_count() - 100}) {
+    const auto ks = static_cast<std::size_t>(k);
+    const double time = st.t[ks].seconds();
+    const Vector3d c0 = com_at(time);
+    EXPECT_LT(((com_at(time + 1e-5) - com_at(time - 1e-5)) / 2e-5 - st.com_v_G[ks]).norm(),
+              1e-6 * (1 + st.com_v_G[ks].norm()))
+        << k;
+    EXPECT_LT(((com_at(time + 1e-4) - 2 * c0 + com_at(time - 1e-4)) / 1e-8 - st.com_a_G[ks]).norm(),
+              1e-3 * (1 + st.com_a_G[ks].norm()))
+        << k;
   }
   EXPECT_THROW(sample_truth(t, 0.0), std::invalid_argument);
   EXPECT_THROW(sample_truth(t, std::nan("")), std::invalid_argument);
