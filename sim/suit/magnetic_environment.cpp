@@ -119,18 +119,21 @@ void MagneticEnvironment::add_line(const Eigen::Vector3d& a_G, const Eigen::Vect
 }
 
 void MagneticEnvironment::add_group(std::vector<Element> elements, double cutoff_m, const std::string& type,
-                                    const std::string& name) {
+                                    const std::string& name, std::vector<Element> uncut) {
   if (!(cutoff_m >= 0.0) || !std::isfinite(cutoff_m)) {
     throw std::invalid_argument(fmt::format("add_group: cutoff_m must be finite and >= 0, got {}", cutoff_m));
   }
-  for (const Element& e : elements) {
-    if (!finite(e.a_G) || !finite(e.b_G) || !finite(e.moment_G)) {
-      throw std::invalid_argument("add_group: non-finite element");
+  for (const auto* list : {&elements, &uncut}) {
+    for (const Element& e : *list) {
+      if (!finite(e.a_G) || !finite(e.b_G) || !finite(e.moment_G)) {
+        throw std::invalid_argument("add_group: non-finite element");
+      }
     }
   }
-  const std::size_t n = elements.size();
+  const std::size_t n = elements.size() + uncut.size();
   Group g;
   g.elements = std::move(elements);
+  g.uncut = std::move(uncut);
   g.cutoff_m = cutoff_m;
   index_group(g);
   groups_.push_back(std::move(g));
@@ -146,7 +149,7 @@ void MagneticEnvironment::set_disturbance_threshold_uT(double threshold_uT) {
 
 std::size_t MagneticEnvironment::element_count() const {
   std::size_t n = exact_.size();
-  for (const Group& g : groups_) n += g.elements.size();
+  for (const Group& g : groups_) n += g.elements.size() + g.uncut.size();
   return n;
 }
 
@@ -188,6 +191,7 @@ void MagneticEnvironment::index_group(Group& g) {
 
 Eigen::Vector3d MagneticEnvironment::group_field(const Group& g, const Eigen::Vector3d& p_G) const {
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const Element& e : g.uncut) b += element_field(e, p_G);
   if (g.cutoff_m <= 0.0) {
     for (const Element& e : g.elements) b += element_field(e, p_G);
     return b;
@@ -212,10 +216,155 @@ Eigen::Vector3d MagneticEnvironment::group_field(const Group& g, const Eigen::Ve
   return b;
 }
 
-Eigen::Vector3d MagneticEnvironment::disturbance_G(const Eigen::Vector3d& p_G) const {
+Eigen::Vector3d MagneticEnvironment::disturbance_exact_G(const Eigen::Vector3d& p_G) const {
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   for (const Element& e : exact_) b += element_field(e, p_G);
   for (const Group& g : groups_) b += group_field(g, p_G);
+  return b;
+}
+
+Eigen::Vector3d MagneticEnvironment::disturbance_G(const Eigen::Vector3d& p_G) const {
+  if (cache_.spacing_m > 0.0 && (!exact_.empty() || !groups_.empty())) return cached_disturbance(p_G);
+  return disturbance_exact_G(p_G);
+}
+
+// ---- lattice cache --------------------------------------------------------------------------------------------------
+
+namespace {
+
+constexpr int kB = MagneticEnvironment::kBlockNodes;
+constexpr int kBlockBits = 21;                                  // per axis in the key
+constexpr std::int64_t kBlockLimit = std::int64_t{1} << 20;    // |block index| < 2^20
+constexpr std::uint64_t kBlockMask = (std::uint64_t{1} << kBlockBits) - 1;
+
+std::uint64_t block_key(std::int64_t bx, std::int64_t by, std::int64_t bz) {
+  return (static_cast<std::uint64_t>(bx) & kBlockMask) | ((static_cast<std::uint64_t>(by) & kBlockMask) << kBlockBits) |
+         ((static_cast<std::uint64_t>(bz) & kBlockMask) << (2 * kBlockBits));
+}
+
+// floor division by kB for negative indices too
+std::int64_t block_of(std::int64_t i) { return i >= 0 ? i / kB : -((-i + kB - 1) / kB); }
+
+// The cubic convolution (Catmull-Rom, a = -1/2) weights of the nodes i-1, i, i+1, i+2 at t in [0, 1).
+void catmull_rom(double t, double w[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2.0 * t2 - t);
+  w[1] = 0.5 * (3.0 * t3 - 5.0 * t2 + 2.0);
+  w[2] = 0.5 * (-3.0 * t3 + 4.0 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+}
+
+constexpr std::size_t kBytesPerBlock = 3 * kB * kB * kB * sizeof(double) + kB * kB * kB / 8 + 64;
+
+}  // namespace
+
+void MagneticEnvironment::set_cache(double spacing_m, double max_mb) {
+  if (!std::isfinite(spacing_m) || spacing_m < 0.0 || (spacing_m > 0.0 && spacing_m < kMinCacheSpacing)) {
+    throw std::invalid_argument(
+        fmt::format("set_cache: spacing_m must be 0 (off) or >= {} m, got {}", kMinCacheSpacing, spacing_m));
+  }
+  if (!std::isfinite(max_mb) || !(max_mb > 0.0)) {
+    throw std::invalid_argument(fmt::format("set_cache: max_mb must be finite and > 0, got {}", max_mb));
+  }
+  cache_ = Cache{};
+  cache_.spacing_m = spacing_m;
+  cache_.inv_spacing = spacing_m > 0.0 ? 1.0 / spacing_m : 0.0;
+  cache_.max_mb = max_mb;
+}
+
+MagneticEnvironment::CacheStats MagneticEnvironment::cache_stats() const {
+  CacheStats s;
+  s.blocks = cache_.blocks.size();
+  s.nodes_computed = cache_.nodes_computed;
+  s.evictions = cache_.evictions;
+  s.bytes = s.blocks * kBytesPerBlock;
+  return s;
+}
+
+void MagneticEnvironment::clear_cache() const {
+  cache_.blocks.clear();
+  cache_.clock = 0;
+}
+
+MagneticEnvironment::Block* MagneticEnvironment::block_at(std::uint64_t key) const {
+  auto it = cache_.blocks.find(key);
+  if (it != cache_.blocks.end()) return it->second.get();
+  const std::size_t cap = static_cast<std::size_t>(cache_.max_mb * 1048576.0 / static_cast<double>(kBytesPerBlock));
+  if (cache_.blocks.size() + 1 > std::max<std::size_t>(cap, 16)) {
+    // Drop the least recently used quarter (amortised O(1) per block); the values of a block never change, so a
+    // dropped block comes back identical when a stencil needs it again.
+    std::vector<std::pair<std::uint64_t, std::uint64_t>> age;  // (last use, key)
+    age.reserve(cache_.blocks.size());
+    for (const auto& [k, b] : cache_.blocks) age.emplace_back(b->last_use, k);
+    const std::size_t drop = std::max<std::size_t>(1, age.size() / 4);
+    std::nth_element(age.begin(), age.begin() + static_cast<std::ptrdiff_t>(drop - 1), age.end());
+    for (std::size_t i = 0; i < drop; ++i) cache_.blocks.erase(age[i].second);
+    cache_.evictions += drop;
+  }
+  auto block = std::make_unique<Block>();
+  std::fill(std::begin(block->filled), std::end(block->filled), std::uint64_t{0});
+  Block* raw = block.get();
+  cache_.blocks.emplace(key, std::move(block));
+  return raw;
+}
+
+Eigen::Vector3d MagneticEnvironment::cached_disturbance(const Eigen::Vector3d& p_G) const {
+  const double h = cache_.spacing_m;
+  const Eigen::Vector3d u = p_G * cache_.inv_spacing;
+  constexpr double kLimit = static_cast<double>(kBlockLimit * kB - 4);
+  if (!u.allFinite() || u.cwiseAbs().maxCoeff() >= kLimit) return disturbance_exact_G(p_G);
+  std::int64_t i0[3];
+  double w[3][4];
+  for (int a = 0; a < 3; ++a) {
+    const double f = std::floor(u[a]);
+    i0[a] = static_cast<std::int64_t>(f) - 1;  // the first of the 4 stencil nodes
+    catmull_rom(u[a] - f, w[a]);
+  }
+  const std::uint64_t now = ++cache_.clock;
+  // The 4 nodes of an axis lie in one or two blocks: for each axis, the block of each node and its local index.
+  std::int64_t blk[3][4];
+  int loc[3][4];
+  for (int a = 0; a < 3; ++a) {
+    for (int n = 0; n < 4; ++n) {
+      const std::int64_t i = i0[a] + n;
+      blk[a][n] = block_of(i);
+      loc[a][n] = static_cast<int>(i - blk[a][n] * kB);
+    }
+  }
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  std::uint64_t last_key = ~std::uint64_t{0};
+  Block* block = nullptr;
+  for (int c = 0; c < 4; ++c) {
+    for (int bb = 0; bb < 4; ++bb) {
+      const double wyz = w[1][bb] * w[2][c];
+      for (int a = 0; a < 4; ++a) {
+        const std::uint64_t key = block_key(blk[0][a], blk[1][bb], blk[2][c]);
+        if (key != last_key) {
+          block = block_at(key);
+          block->last_use = now;
+          last_key = key;
+        }
+        const int idx = loc[0][a] + kB * (loc[1][bb] + kB * loc[2][c]);
+        double* v = block->v + 3 * idx;
+        std::uint64_t& word = block->filled[idx >> 6];
+        const std::uint64_t bit = std::uint64_t{1} << (idx & 63);
+        if (!(word & bit)) {
+          const Eigen::Vector3d node(static_cast<double>(i0[0] + a) * h, static_cast<double>(i0[1] + bb) * h,
+                                     static_cast<double>(i0[2] + c) * h);
+          const Eigen::Vector3d d = disturbance_exact_G(node);
+          v[0] = d.x();
+          v[1] = d.y();
+          v[2] = d.z();
+          word |= bit;
+          ++cache_.nodes_computed;
+        }
+        const double wt = w[0][a] * wyz;
+        b.x() += wt * v[0];
+        b.y() += wt * v[1];
+        b.z() += wt * v[2];
+      }
+    }
+  }
   return b;
 }
 
@@ -337,7 +486,7 @@ void read_rink(const std::string& file, const YAML::Node& n, const std::string& 
   const Eigen::Vector3d across = along_x ? Eigen::Vector3d::UnitY() : Eigen::Vector3d::UnitX();
   const Eigen::Vector3d lambda_induced = induced * env.earth_G().dot(t) * t;
   NoiseStream s(stream_seed(seed, index, kMagneticStream));
-  std::vector<MagneticEnvironment::Element> el;
+  std::vector<MagneticEnvironment::Element> el, whole;
   el.reserve(static_cast<std::size_t>(pipes * pieces));
   const Eigen::Vector3d base(corner.x(), corner.y(), -depth);
   for (int i = 0; i < static_cast<int>(pipes); ++i) {
@@ -347,10 +496,14 @@ void read_rink(const std::string& file, const YAML::Node& n, const std::string& 
       const Eigen::Vector3d a = base + i * spacing * across + s0 * t;
       const Eigen::Vector3d b = base + i * spacing * across + s1 * t;
       const double lx = s.normal(), ly = s.normal(), lz = s.normal();
-      el.push_back({a, b, sigma * Eigen::Vector3d(lx, ly, lz) + lambda_induced, true});
+      el.push_back({a, b, sigma * Eigen::Vector3d(lx, ly, lz), true});
+    }
+    // The induced part, uniform along the whole pipe: one line (= two poles at its ends), never cut off.
+    if (lambda_induced.squaredNorm() > 0.0) {
+      whole.push_back({base + i * spacing * across, base + i * spacing * across + length * t, lambda_induced, true});
     }
   }
-  env.add_group(std::move(el), cutoff, "ice_rink", name);
+  env.add_group(std::move(el), cutoff, "ice_rink", name, std::move(whole));
 }
 
 }  // namespace
@@ -359,7 +512,7 @@ MagneticEnvironment load_magnetic_environment(const YAML::Node& node, const std:
   const std::string p = "magnetic";
   check_map(file, node, p,
             {"description", "inclination_deg", "declination_deg", "magnitude_uT", "disturbance_threshold_uT",
-             "disturbances"});
+             "cache_spacing_m", "cache_max_mb", "disturbances"});
   if (node["description"].IsDefined()) read_string(file, node["description"], p + ".description");
   EarthField earth;
   earth.inclination_deg = opt_double(file, node, p, "inclination_deg", earth.inclination_deg, "deg", -90.0, 90.0);
@@ -367,6 +520,15 @@ MagneticEnvironment load_magnetic_environment(const YAML::Node& node, const std:
   earth.magnitude_uT = opt_double(file, node, p, "magnitude_uT", earth.magnitude_uT, "uT", 0.0, 1e4);
   MagneticEnvironment env(earth);
   env.set_disturbance_threshold_uT(opt_double(file, node, p, "disturbance_threshold_uT", 2.0, "uT", 0.0, 1e6));
+  const double spacing =
+      opt_double(file, node, p, "cache_spacing_m", MagneticEnvironment::kDefaultCacheSpacing, "m", 0.0, 10.0);
+  if (spacing > 0.0 && spacing < MagneticEnvironment::kMinCacheSpacing) {
+    fail(file, node["cache_spacing_m"], p + ".cache_spacing_m",
+         fmt::format("must be 0 (exact evaluation) or at least {} m", MagneticEnvironment::kMinCacheSpacing));
+  }
+  const double max_mb = opt_double(file, node, p, "cache_max_mb", MagneticEnvironment::kDefaultCacheMaxMb, "MB",
+                                   1.0, 1048576.0);
+  env.set_cache(spacing, max_mb);
   const YAML::Node list = node["disturbances"];
   if (!list.IsDefined()) return env;
   if (!list.IsSequence()) fail(file, list, p + ".disturbances", "expected a list of typed items (- type: ...)");

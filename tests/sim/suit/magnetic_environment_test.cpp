@@ -5,7 +5,9 @@
 #include <cmath>
 #include <cstdio>
 #include <numbers>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "config/config.h"
 
@@ -160,6 +162,128 @@ TEST(MagneticEnvironment, CutoffIsAccurateAndContinuous) {
   EXPECT_LT(worst_step, 5.0);
 }
 
+// The ice rink preset's cut-off (4 m, random remanent pieces only; the induced part of every whole pipe is exact)
+// against the exact sum of the same realisation at 60 random points (|x|, |y| < 5 m, z 0.05..2 m). The random-moment
+// formula predicts 0.1 * 4 * sqrt(30 pi) / (z^2 + 3.5^2) = 0.26..0.32 uT RMS; measured 0.26 uT RMS, 0.41 uT max.
+// Guards 0.5 uT RMS and 1 uT max (about 2x).
+TEST(MagneticEnvironment, IceRinkPresetIsWellUnderOneMicroTesla) {
+  MagneticEnvironment preset = load_magnetic_environment_file("ice_rink", 1);
+  ASSERT_EQ(preset.sources().size(), 1u);
+  EXPECT_EQ(preset.sources()[0].cutoff_m, 4.0);
+  EXPECT_EQ(preset.cache_spacing_m(), 0.0);
+  const std::string exact_text = "magnetic:\n  disturbances:\n    - {type: ice_rink, corner: [-30, -15], size_m: [60, 30]"
+                                 ", cutoff_m: 0}\n";
+  const MagneticEnvironment exact = parse(exact_text);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> uxy(-5.0, 5.0), uz(0.05, 2.0);
+  double s2 = 0.0, worst = 0.0;
+  const int n = 60;
+  for (int i = 0; i < n; ++i) {
+    const Vector3d p(uxy(rng), uxy(rng), uz(rng));
+    const double e = (preset.disturbance_G(p) - exact.disturbance_G(p)).norm();
+    s2 += e * e;
+    worst = std::max(worst, e);
+  }
+  std::printf("ice rink preset vs exact sum: %.3f uT RMS, %.3f uT max\n", std::sqrt(s2 / n), worst);
+  EXPECT_LT(std::sqrt(s2 / n), 0.5);
+  EXPECT_LT(worst, 1.0);
+}
+
+// A scene with every element type (rink pipes 7 cm under the lowest points, a floor, a beam, a dipole) for the cache.
+const std::string kCacheScene =
+    "magnetic:\n  disturbances:\n"
+    "    - {type: ice_rink, corner: [-4, -4], size_m: [8, 8], cutoff_m: 0}\n"
+    "    - {type: steel_beam, start: [2.5, 1.5, -0.3], end: [2.5, 1.5, 3.0], moment_per_m_Am: 5, "
+    "induced_Am2_per_uT_m: 1}\n"
+    "    - {type: dipole, position: [-2, -1.5, -0.3], moment_Am2: [0.5, 0.2, -1]}\n";
+
+// The tricubic Catmull-Rom lattice (h = 0.02 m) against the exact sum at 300 random points, |x|, |y| < 1 m,
+// z 0.05..2 m (0.1..2.05 m above the pipes). Cubic convolution errs by O(h^3 |d^3 B|): ~ (h / d)^3 |B| near the
+// ice, where |B| ~ 90 uT at d = 0.1 m. Measured (seed 7): 0.032 uT RMS, 0.43 uT max (at z = 0.07 m, |B| = 93 uT,
+// 0.5 %); the 60 x 30 m preset gives the same figures (the error is local). Guards 0.1 uT RMS and 1 uT max.
+TEST(MagneticEnvironment, CacheInterpolatesTheExactSum) {
+  MagneticEnvironment env = parse(kCacheScene);
+  EXPECT_EQ(env.cache_spacing_m(), 0.0);  // off unless asked for
+  env.set_cache(MagneticEnvironment::kRecommendedCacheSpacing);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> uxy(-1.0, 1.0), uz(0.05, 2.0);
+  double s2 = 0.0, worst = 0.0;
+  const int n = 300;
+  for (int i = 0; i < n; ++i) {
+    const Vector3d p(uxy(rng), uxy(rng), uz(rng));
+    const double e = (env.disturbance_G(p) - env.disturbance_exact_G(p)).norm();
+    s2 += e * e;
+    worst = std::max(worst, e);
+  }
+  std::printf("lattice cache h = 0.02 m vs exact: %.4f uT RMS, %.3f uT max; %zu nodes in %zu blocks (%.1f MB)\n",
+              std::sqrt(s2 / n), worst, env.cache_stats().nodes_computed, env.cache_stats().blocks,
+              env.cache_stats().bytes / 1048576.0);
+  EXPECT_LT(std::sqrt(s2 / n), 0.1);
+  EXPECT_LT(worst, 1.0);
+  EXPECT_LE(env.cache_stats().nodes_computed, 64u * n);  // each node once, at most 64 per evaluation
+  // The earth field is added exactly.
+  const Vector3d p(0.31, -0.27, 0.9);
+  EXPECT_EQ(env.field_G(p), env.earth_G() + env.disturbance_G(p));
+}
+
+// C1: on a lattice plane x = i h the value and the one-sided x derivatives from both sides agree. With delta = 1e-5 h
+// the one-sided differences differ by ~delta |d^2 B| (continuous derivative) + rounding 1e-16 |B| / delta, ~1e-6 of
+// |dB/dx|; a C0-only interpolant (trilinear) would differ by O(1) of it. Tolerance 1e-3 |dB/dx| + 1e-6 uT/m.
+TEST(MagneticEnvironment, CacheIsContinuouslyDifferentiable) {
+  MagneticEnvironment env = parse(kCacheScene);
+  const double h = 0.02;
+  env.set_cache(h);
+  const double d = 1e-5 * h;
+  for (const Vector3d& base : {Vector3d(0.0, 0.013, 0.087), Vector3d(0.4, -0.31, 0.5), Vector3d(-0.2, 0.7, 1.6)}) {
+    for (int axis = 0; axis < 3; ++axis) {
+      Vector3d x0 = base;
+      x0[axis] = std::round(x0[axis] / h) * h;  // on a lattice plane normal to `axis`
+      const Vector3d e = d * Vector3d::Unit(axis);
+      const Vector3d b0 = env.disturbance_G(x0);
+      const Vector3d minus = (b0 - env.disturbance_G(x0 - e)) / d;
+      const Vector3d plus = (env.disturbance_G(x0 + e) - b0) / d;
+      EXPECT_LT((plus - minus).norm(), 1e-3 * plus.norm() + 1e-6) << x0.transpose() << " axis " << axis;
+      EXPECT_LT((env.disturbance_G(x0 + 1e-12 * Vector3d::Unit(axis)) - b0).norm(), 1e-6);
+    }
+  }
+}
+
+// A node's value depends only on its index: the cached field is the same function of p whatever the order of
+// evaluation, after clear_cache(), in a copy (which starts empty) and under a memory cap that evicts blocks.
+TEST(MagneticEnvironment, CacheIsDeterministicAndBounded) {
+  MagneticEnvironment env = parse(kCacheScene);
+  env.set_cache(0.02);
+  std::vector<Vector3d> pts;
+  for (int i = 0; i < 80; ++i) pts.emplace_back(-1.5 + 0.04 * i, 0.1 * std::sin(i), 0.05 + 0.01 * (i % 40));
+  std::vector<Vector3d> first;
+  for (const Vector3d& p : pts) first.push_back(env.disturbance_G(p));
+  const MagneticEnvironment copy = env;
+  EXPECT_EQ(copy.cache_stats().blocks, 0u);
+  EXPECT_EQ(copy.cache_spacing_m(), 0.02);
+  env.clear_cache();
+  EXPECT_EQ(env.cache_stats().blocks, 0u);
+  MagneticEnvironment capped = parse(kCacheScene);
+  capped.set_cache(0.02, 0.25);  // 0.25 MB: 21 blocks, fewer than the ~60 this path touches
+  for (int i = static_cast<int>(pts.size()) - 1; i >= 0; --i) {  // reversed order
+    const auto k = static_cast<std::size_t>(i);
+    EXPECT_EQ(env.disturbance_G(pts[k]), first[k]);
+    EXPECT_EQ(copy.disturbance_G(pts[k]), first[k]);
+    EXPECT_EQ(capped.disturbance_G(pts[k]), first[k]);
+  }
+  EXPECT_GT(capped.cache_stats().evictions, 0u);
+  EXPECT_LE(capped.cache_stats().bytes, 262144u);  // within the 0.25 MB cap
+  // Off again: the exact sum.
+  env.set_cache(0.0);
+  EXPECT_EQ(env.disturbance_G(pts[3]), env.disturbance_exact_G(pts[3]));
+  EXPECT_THROW(env.set_cache(-0.01), std::invalid_argument);
+  EXPECT_THROW(env.set_cache(1e-4), std::invalid_argument);
+  EXPECT_THROW(env.set_cache(0.02, 0.0), std::invalid_argument);
+  // The YAML keys.
+  const MagneticEnvironment yaml = parse("magnetic:\n  cache_spacing_m: 0.03\n  cache_max_mb: 64\n");
+  EXPECT_EQ(yaml.cache_spacing_m(), 0.03);
+  EXPECT_EQ(yaml.cache_max_mb(), 64.0);
+}
+
 TEST(MagneticEnvironment, BadYamlNamesFileLineAndKey) {
   const auto expect_error = [](const std::string& text, int line, const std::string& key, const std::string& what) {
     try {
@@ -183,6 +307,9 @@ TEST(MagneticEnvironment, BadYamlNamesFileLineAndKey) {
                6, "magnetic.disturbances[0].moment_sigma_Am2", "below the minimum");
   expect_error("magnetic:\n  disturbances:\n    - {type: dipole, moment_Am2: [1, 0, 0]}\n", 3,
                "magnetic.disturbances[0].position", "missing");
+  expect_error("magnetic:\n  cache_spacing_m: 0.0005\n", 2, "magnetic.cache_spacing_m", "at least");
+  expect_error("magnetic:\n  cache_spacing_m: -1\n", 2, "magnetic.cache_spacing_m", "below the minimum");
+  expect_error("magnetic:\n  cache_spacing: 0.02\n", 2, "magnetic.cache_spacing", "did you mean 'cache_spacing_m'");
   EXPECT_THROW(load_magnetic_environment_file("ice_rnk", 1), config::ConfigError);
 }
 

@@ -7,6 +7,8 @@ magnetic:
   declination_deg: 3.0
   magnitude_uT: 48.5
   disturbance_threshold_uT: 2.0
+  cache_spacing_m: 0.0           # m, lattice cache off: exact evaluation (0.02 m recommended when motion revisits places)
+  cache_max_mb: 512              # MB, the cache's memory bound when on
   disturbances:
     - type: ice_rink
       name: cooling_pipes
@@ -18,4 +20,5 @@ magnetic:
       segment_length_m: 1.0        # m, pieces of uniform remanent magnetisation
       remanent_sigma_Am: 4.0       # A m^2/m, 1-sigma per axis per piece
       induced_Am2_per_uT_m: 0.2    # A m^2/m per uT of earth field along the pipe
-      cutoff_m: 1.5                # m, far-field cut-off (smooth)
+      cutoff_m: 4.0                # m, far-field cut-off of the random remanent pieces (smooth; the induced part of
+                                   # every whole pipe is summed exactly): 0.26 uT RMS, 0.41 uT max vs the exact sum

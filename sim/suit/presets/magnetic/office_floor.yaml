@@ -6,6 +6,7 @@ magnetic:
   declination_deg: 3.0
   magnitude_uT: 48.5
   disturbance_threshold_uT: 2.0
+  cache_spacing_m: 0.0       # m, lattice cache off: exact evaluation (0.02 m recommended when motion revisits places)
   disturbances:
     - type: steel_floor
       name: rebar_mesh
