@@ -1,5 +1,6 @@
 #pragma once
 // The kinetrack subcommands. Each returns the process exit code; user errors throw and are reported by main().
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,31 @@ struct EvaluateBodyOptions {
   std::string model_path;       // "" = the truth's model (suit.model) from models/
 };
 int run_evaluate_body(const EvaluateBodyOptions& o);
+
+// kinetrack simulate: the virtual suit on a BVH clip -> recording + truth (docs/simulation.md).
+struct SimulateOptions {
+  std::string motion_path;
+  std::string suit = "full_body";
+  std::string aiding;  // "" = none
+  std::string scene;   // --path: a scene or path file, or a scene preset; "" = the default scene
+  std::string mapping = "cmu_to_human23";
+  std::uint64_t seed = 1;
+  std::string calibration_pose = "npose";
+  double calibration_s = 3.0;
+  double transition_s = 2.0;
+  double ramp_s = 1.0;
+  std::string until = "clip";
+  double truth_rate_hz = 0.0;
+  bool no_sensor_truth = false;
+  double mass_kg = 75.0;
+  std::string sex;
+  std::string out_path;
+  std::string truth_path;  // "" = <out>_truth.ktr
+  std::string created;     // "" = now
+  std::string progress = "auto";
+  bool json = false;
+};
+int run_simulate(const SimulateOptions& o);
 
 // kinetrack demo / evaluate broad: orient every *_imu.csv of a folder that has a matching *_ref.csv and print the
 // accuracy table. Writes the estimates to out_dir when it is not empty.

@@ -103,6 +103,41 @@ int main(int argc, char** argv) {
   c_info->add_option("file", info_path, "recording or truth file (.ktr)")->required()->check(CLI::ExistingFile);
   c_info->add_flag("--json", info_json, "print the summary as JSON");
 
+  // simulate
+  kt::app::SimulateOptions simo;
+  auto* c_sim = app.add_subcommand("simulate", "Virtual suit: synthesise a recording and its truth from a BVH clip");
+  c_sim->add_option("--motion", simo.motion_path, "motion-capture clip (BVH)")->required()->check(CLI::ExistingFile);
+  c_sim->add_option("--suit", simo.suit, "suit preset (full_body, lower_body, upper_body, mixed_sparse) or YAML")
+      ->capture_default_str();
+  c_sim->add_option("--aiding", simo.aiding, "aiding preset (all, gnss_ski, uwb_hall, lpm_ice_rink, lab_markers, "
+                    "insoles) or YAML; default none");
+  c_sim->add_option("--path", simo.scene, "scene: preset (lab, office, ski_slope, ice_rink, running_track) or a YAML "
+                    "with origin, gravity, magnetic, path; default: the lab without disturbances");
+  c_sim->add_option("--mapping", simo.mapping, "skeleton mapping name or YAML")->capture_default_str();
+  c_sim->add_option("--seed", simo.seed, "random seed: the same seed gives the same files")->capture_default_str();
+  c_sim->add_option("--calibration", simo.calibration_pose, "calibration pose at the start: npose|tpose|none")
+      ->check(CLI::IsMember({"npose", "tpose", "none"}))
+      ->capture_default_str();
+  c_sim->add_option("--calibration-s", simo.calibration_s, "s static in the calibration pose")->capture_default_str();
+  c_sim->add_option("--transition-s", simo.transition_s, "s from the pose into the clip")->capture_default_str();
+  c_sim->add_option("--ramp-s", simo.ramp_s, "s the clip takes to reach its own speed")->capture_default_str();
+  c_sim->add_option("--until", simo.until, "clip: end with the clip; path: hold the last pose to the path's end")
+      ->check(CLI::IsMember({"clip", "path"}))
+      ->capture_default_str();
+  c_sim->add_option("--truth-rate", simo.truth_rate_hz, "Hz of the body truth (0: the suit's rate)")
+      ->capture_default_str();
+  c_sim->add_flag("--no-sensor-truth", simo.no_sensor_truth, "leave the per-sensor truth out of the truth file");
+  c_sim->add_option("--mass", simo.mass_kg, "subject mass, kg")->capture_default_str();
+  c_sim->add_option("--sex", simo.sex, "inertia table: male|female (default: the model's)");
+  c_sim->add_option("-o,--out", simo.out_path, "recording to write (.ktr)")->required();
+  c_sim->add_option("--truth", simo.truth_path, "truth file to write (.ktr; default <out>_truth.ktr)");
+  c_sim->add_option("--created", simo.created, "ISO 8601 creation time to store (default now; fix it for "
+                    "byte-identical reruns)");
+  c_sim->add_option("--progress", simo.progress, "progress bar: auto|on|log|off")
+      ->check(CLI::IsMember({"auto", "on", "log", "off"}))
+      ->capture_default_str();
+  c_sim->add_flag("--json", simo.json, "print the summary as JSON");
+
   // import
   auto* c_import = app.add_subcommand("import", "Import real recordings into the native format (.ktr)");
   c_import->require_subcommand(1);
@@ -157,6 +192,7 @@ int main(int argc, char** argv) {
     }
     if (*c_demo) return kt::app::run_broad_table(demo);
     if (*c_info) return kt::app::run_info(info_path, info_json);
+    if (*c_sim) return kt::app::run_simulate(simo);
     if (*c_import_csv) return kt::app::run_import_csv_folder(imp_csv);
     if (*c_import_mt) return kt::app::run_import_mtmanager(imp_mt);
   } catch (const kt::config::ConfigError& e) {

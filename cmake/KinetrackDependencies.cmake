@@ -6,6 +6,7 @@ find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)  # crc32 of the recording format
 
 # GeographicLib ships only a Find module and no imported target: wrap it in one.
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)

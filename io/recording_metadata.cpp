@@ -1,5 +1,4 @@
 // Recording metadata: the header's JSON mapping, stream-type defaults, names, phases, CRC-32 and the report text.
-#include <boost/crc.hpp>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -9,6 +8,8 @@
 #include <map>
 #include <set>
 
+#include <zlib.h>
+
 #include "io/recording.h"
 #include "io/recording_detail.h"
 
@@ -17,9 +18,19 @@ namespace kt::io {
 namespace ktr {
 
 std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
-  boost::crc_32_type crc;
-  crc.process_bytes(bytes.data(), bytes.size());
-  return crc.checksum();
+  // zlib's crc32 is the same CRC (IEEE 802.3, reflected, init and final XOR 0xFFFFFFFF) at several GB/s, where a
+  // byte-wise table (boost::crc_32_type) ran at a few hundred MB/s and took a third of a simulation's time. zlib
+  // takes lengths as uInt: feed it in pieces.
+  uLong crc = ::crc32(0L, Z_NULL, 0);
+  const std::uint8_t* p = bytes.data();
+  std::size_t left = bytes.size();
+  while (left > 0) {
+    const auto n = static_cast<uInt>(std::min<std::size_t>(left, 1u << 30));
+    crc = ::crc32(crc, p, n);
+    p += n;
+    left -= n;
+  }
+  return static_cast<std::uint32_t>(crc);
 }
 
 namespace detail {

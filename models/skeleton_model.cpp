@@ -6,7 +6,11 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <fstream>
 #include <initializer_list>
+#include <iterator>
+#include <map>
+#include <mutex>
 #include <numbers>
 #include <stdexcept>
 #include <system_error>
@@ -103,8 +107,11 @@ class ModelReader {
  public:
   ModelReader(std::string file, const BodyDimensions& body) : file_(std::move(file)), body_(body) {}
 
+  // The parsed file (cached by path and content; the caller holds the cache's lock).
+  static const YAML::Node& parsed_root(const std::string& file);
+
   SkeletonModel read() {
-    const YAML::Node root = config::load_file(file_);
+    const YAML::Node root = parsed_root(file_);
     check_keys(root, "", {"format_version", "name", "segments", "inertia"},
                {"description", "sources", "regression", "root_position", "joint_defaults", "joints", "landmarks",
                 "sensor_sites", "sensor_sets", "default_sensor_set", "default_inertia"});
@@ -713,7 +720,41 @@ class ModelReader {
 
 // ---- SkeletonModel --------------------------------------------------------------------------------------------------
 
+namespace {
+
+// Parsed model files by path and content. Building a subject's model reads the file several times (the clip's
+// height and arm span are solved through the model), and the parse is most of a load's cost; the content is
+// compared in full, so an edited file is parsed again. Readers of a cached tree hold the lock: yaml-cpp computes
+// some sizes lazily even through const access.
+struct ParsedModelFile {
+  std::string content;
+  YAML::Node root;
+};
+std::mutex g_model_cache_mutex;
+std::map<std::string, ParsedModelFile> g_model_cache;
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return {};
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+}  // namespace
+
+const YAML::Node& ModelReader::parsed_root(const std::string& file) {
+  // The caller holds g_model_cache_mutex.
+  const std::string text = read_text(file);
+  auto it = g_model_cache.find(file);
+  if (it == g_model_cache.end() || text.empty() || it->second.content != text) {
+    YAML::Node root = config::load_file(file);  // errors name the file; a failed parse caches nothing
+    if (g_model_cache.size() >= 16) g_model_cache.clear();
+    it = g_model_cache.insert_or_assign(file, ParsedModelFile{text, root}).first;
+  }
+  return it->second.root;
+}
+
 SkeletonModel SkeletonModel::load(const std::string& yaml_path, const BodyDimensions& body) {
+  const std::lock_guard<std::mutex> lock(g_model_cache_mutex);
   return ModelReader(yaml_path, body).read();
 }
 

@@ -4,7 +4,7 @@
 set -euo pipefail
 what="${1:-build}"
 build_pkgs=(build-essential cmake ninja-build ccache pkg-config
-            libeigen3-dev libgeographiclib-dev libyaml-cpp-dev libboost-dev libserialport-dev
+            libeigen3-dev libgeographiclib-dev libyaml-cpp-dev libboost-dev libserialport-dev zlib1g-dev
             libcli11-dev libfmt-dev libspdlog-dev libpugixml-dev nlohmann-json3-dev
             libgtest-dev libgmock-dev libbenchmark-dev)
 test_pkgs=(python3-numpy)   # the reference scorer cross-check (../shared/tools/score_orientation.py)

@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <utility>
 
+#include "sim/lowpass.h"
+
 namespace kt::sim {
 
 namespace {
@@ -238,6 +240,28 @@ MotionTruth MotionTruth::from_clip(const io::BvhClip& clip, const SkeletonMappin
       t.samples_[i][ks] = q;
     }
     t.root_samples_[ks] = f.p[static_cast<std::size_t>(b.root_joint)] + Vector3d(0.0, 0.0, c.vertical_shift_m);
+  }
+
+  // ---- smoothing: the marker noise would dominate every derivative ----
+  if (options.lowpass_hz > 0.0) {
+    const double rate = 1.0 / clip.frame_time_s;
+    std::vector<double> channel(static_cast<std::size_t>(n));
+    const auto filter = [&](auto get) {
+      for (std::size_t k = 0; k < channel.size(); ++k) channel[k] = get(k);
+      lowpass_zero_phase(channel, rate, options.lowpass_hz);
+    };
+    for (int axis = 0; axis < 3; ++axis) {
+      filter([&](std::size_t k) -> double { return t.root_samples_[k][axis]; });
+      for (std::size_t k = 0; k < channel.size(); ++k) t.root_samples_[k][axis] = channel[k];
+    }
+    for (std::size_t i = 0; i < n_seg; ++i) {  // hemisphere-continuous components, then back onto the unit sphere
+      std::vector<Quaterniond>& q = t.samples_[i];
+      for (int comp = 0; comp < 4; ++comp) {
+        filter([&](std::size_t k) -> double { return q[k].coeffs()[comp]; });
+        for (std::size_t k = 0; k < channel.size(); ++k) q[k].coeffs()[comp] = channel[k];
+      }
+      for (Quaterniond& x : q) x.normalize();
+    }
   }
 
   // ---- continuous time ----

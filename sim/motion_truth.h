@@ -52,6 +52,10 @@ struct MotionTruthOptions {
   bool estimate_height = true;
   bool estimate_arm_span = true;  // needs landmarks.finger_tips in the mapping; else arm_span is left as given
   std::string model_path;         // "": model::default_model_path(mapping.model)
+  // Hz: zero-phase low-pass of the motion samples (root positions and segment orientations) before the splines
+  // (sim/lowpass.h; Winter 2009: 6 Hz for gait). Marker noise of a millimetre becomes tens of m/s^2 when
+  // differentiated twice at 120 Hz; 0 = the raw samples (the curves then pass through them exactly).
+  double lowpass_hz = 6.0;
 };
 
 // What the calibration frame gave.

@@ -200,7 +200,7 @@ double SessionTruth::clip_time(double t_s) const {
   return tau;
 }
 
-void SessionTruth::evaluate(double t_s, std::vector<SegmentState>& out) const {
+void SessionTruth::evaluate_local(double t_s, std::vector<SegmentState>& out) const {
   const model::SkeletonModel& m = clip_.model();
   const std::size_t n = static_cast<std::size_t>(m.segment_count());
   if (out.size() != n) out.resize(n);
@@ -236,7 +236,13 @@ void SessionTruth::evaluate(double t_s, std::vector<SegmentState>& out) const {
       o.w_G *= dtau;
     }
   }
+}
+
+void SessionTruth::evaluate(double t_s, std::vector<SegmentState>& out) const {
+  evaluate_local(t_s, out);
   if (!path_) return;
+  double tau = 0.0, dtau = 0.0, ddtau = 0.0;
+  if (t_s >= t_motion_) warp(t_s - t_motion_, tau, dtau, ddtau);
   PathState ps;
   path_->evaluate(t_s - t_motion_, ps);
   CarryMotion c;

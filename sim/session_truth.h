@@ -79,6 +79,9 @@ class SessionTruth : public KinematicSource {
   const model::SkeletonModel& model() const override { return clip_.model(); }
   double t_end_s() const override { return t_end_; }
   void evaluate(double t_s, std::vector<SegmentState>& out) const override;
+  // The same before the path's carry: the body in the frame the path carries (the ground a skier or skater stands
+  // on, level at z = 0). Contact truth and insole loads are defined in it. Without a path it equals evaluate().
+  void evaluate_local(double t_s, std::vector<SegmentState>& out) const;
 
   const SessionOptions& options() const { return options_; }
   const std::optional<Path>& path() const { return path_; }

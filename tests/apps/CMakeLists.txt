@@ -1,3 +1,5 @@
+kinetrack_test(progress_bar_test SOURCES progress_bar_test.cpp DEPS kinetrack_cli)
+
 # CLI tests run the real binary.
 set(KT $<TARGET_FILE:kinetrack>)
 set(FIX ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)

@@ -61,6 +61,16 @@ const MotionTruth& cmu_truth() {
   return t;
 }
 
+// The raw samples, without the marker-noise low-pass: for the tests of the mapping's exactness.
+const MotionTruth& cmu_raw_truth() {
+  static const MotionTruth t = [] {
+    MotionTruthOptions o;
+    o.lowpass_hz = 0.0;
+    return MotionTruth::from_file(kCmuClip, cmu_mapping(), o);
+  }();
+  return t;
+}
+
 // The worst orientation error of RK4 strapdown integration of w_B(t) (dq/dt = q (0, w_B) / 2) at `rate_hz` over
 // the whole truth, for every segment, against q_GB(t).
 double rk4_orientation_error(const MotionTruth& truth, double rate_hz) {
@@ -160,7 +170,7 @@ TEST(MotionTruthCmu, TheCalibrationFrameIsTheModelsTPose) {
 // The curves interpolate: at the sample times q_GB is the BVH-derived orientation q_GW q_WJ(frame) q_JB, recomputed
 // here from the clip (with the slerp for L3); 1e-12 rad is rounding of a 4-D spline solve.
 TEST(MotionTruthCmu, SampledOrientationsAreTheBvhOrientations) {
-  const MotionTruth& t = cmu_truth();
+  const MotionTruth& t = cmu_raw_truth();
   const io::BvhClip clip = io::read_bvh(kCmuClip, cmu_mapping().bvh_options());
   const Quaterniond q_GW(rotation_G_from_source(UpAxis::kY));
   const model::SkeletonModel& m = t.model();
@@ -447,6 +457,7 @@ TEST(MotionTruthMvn, AGeneratedMvnClipGivesBackItsMotion) {
   const io::BvhClip clip = io::read_bvh(in, "generated_mvn.bvh", mapping.bvh_options());
   MotionTruthOptions options;
   options.body.mass = 68.0;
+  options.lowpass_hz = 0.0;  // the generator is smooth and noise-free: the exact curves are under test
   const MotionTruth t = MotionTruth::from_clip(clip, mapping, options);
   const TruthCalibration& c = t.calibration();
   EXPECT_NEAR(c.height_m, 1.72, 1e-9);
@@ -529,6 +540,46 @@ TEST(MotionTruthShared, AllClipsMapAndTheirStatsArePrinted) {
       EXPECT_LT(rk4_fine, 1e-6);
     }
   }
+}
+
+// The low-pass makes the truth physiological. The CMU walk's root positions carry millimetre marker noise, which the
+// interpolating curves turn into pelvis accelerations of tens of m/s^2 (raw: 99th percentile above 30 m/s^2); real
+// walking keeps the pelvis within about 0.5 g (Winter 2009; Zijlstra & Hof 2003 report peak vertical pelvis
+// accelerations of 3-5 m/s^2 at normal speed). With the default 6 Hz the 99th percentile is under 8 m/s^2.
+TEST(MotionTruthCmu, LowPassMakesTheAccelerationsPhysiological) {
+  const auto p99 = [](const MotionTruth& t) {
+    std::vector<double> a;
+    std::vector<SegmentState> s;
+    for (int k = 0; k < 2000; ++k) {
+      t.evaluate(t.t_end_s() * (k + 0.5) / 2000.0, s);
+      a.push_back(s[0].a_G.norm());
+    }
+    std::sort(a.begin(), a.end());
+    return a[static_cast<std::size_t>(0.99 * static_cast<double>(a.size()))];
+  };
+  const double raw = p99(cmu_raw_truth()), filtered = p99(cmu_truth());
+  std::printf("pelvis |a_G| 99th percentile: raw %.1f m/s^2, 6 Hz low-pass %.1f m/s^2\n", raw, filtered);
+  EXPECT_GT(raw, 30.0);
+  EXPECT_LT(filtered, 8.0);
+  // The low-pass keeps the motion: the filtered orientations stay within a few degrees of the raw ones.
+  std::vector<SegmentState> a, b;
+  double worst = 0.0, sum2 = 0.0;
+  int count = 0;
+  for (int k = 0; k < 200; ++k) {
+    const double t = cmu_truth().t_end_s() * (k + 0.5) / 200.0;
+    cmu_truth().evaluate(t, a);
+    cmu_raw_truth().evaluate(t, b);
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const double e = rotation_error(a[i].q_GB, b[i].q_GB);
+      worst = std::max(worst, e);
+      sum2 += e * e;
+      ++count;
+    }
+  }
+  std::printf("filtered vs raw orientation: RMS %.2f deg, max %.2f deg\n", std::sqrt(sum2 / count) * 180 / std::numbers::pi,
+              worst * 180 / std::numbers::pi);
+  EXPECT_LT(std::sqrt(sum2 / count), 0.02) << "rad";
+  EXPECT_LT(worst, 0.2) << "rad";
 }
 
 }  // namespace

@@ -206,7 +206,9 @@ TEST(SkeletonMappingErrors, FileContentErrorsNameTheirLine) {
 TEST(SkeletonMappingErrors, AClipShorterThanFourFramesIsRejected) {
   const std::string text = read_text(kCmuClip);
   std::istringstream in(text);
-  io::BvhClip clip = io::read_bvh(in, "short.bvh", load_skeleton_mapping(default_mapping_path("cmu_to_human23")).bvh_options());
+  const io::BvhClip full =
+      io::read_bvh(in, "short.bvh", load_skeleton_mapping(default_mapping_path("cmu_to_human23")).bvh_options());
+  io::BvhClip clip = full;
   clip.frames.conservativeResize(4, Eigen::NoChange);
   const SkeletonMapping m = load_skeleton_mapping(default_mapping_path("cmu_to_human23"));
   try {
@@ -216,6 +218,7 @@ TEST(SkeletonMappingErrors, AClipShorterThanFourFramesIsRejected) {
     EXPECT_NE(std::string(e.what()).find("short.bvh: 3 frames from the motion start frame 1"), std::string::npos)
         << e.what();
   }
+  clip = full;  // (growing a resized matrix would leave its new row uninitialised)
   clip.frames.conservativeResize(5, Eigen::NoChange);  // 4 motion frames: the minimum
   EXPECT_NO_THROW(MotionTruth::from_clip(clip, m));
 }
