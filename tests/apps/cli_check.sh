@@ -109,5 +109,28 @@ case "$check" in
         [ "$rc" = 2 ]
         grep -q "imu_only.ktr: no segment_kinematics stream" "$tmp/log" ;;
     esac ;;
+  simulate)
+    # The virtual suit on the bundled walk: a recording and its truth, byte-identical for a seed; info reads both;
+    # the truth scored against itself is exact; a misspelt suit is a configuration error (exit 2) with a
+    # did-you-mean.
+    walk="$src/data/mocap/cmu_02_01_walk.bvh"
+    "$kt" simulate --motion "$walk" --aiding all --seed 3 --created 2026-01-01T00:00:00Z -o "$tmp/a.ktr" --progress log
+    "$kt" simulate --motion "$walk" --aiding all --seed 3 --created 2026-01-01T00:00:00Z -o "$tmp/b.ktr" \
+      --truth "$tmp/b_truth.ktr" --progress off --json > "$tmp/sum.json"
+    cmp "$tmp/a.ktr" "$tmp/b.ktr"
+    cmp "$tmp/a_truth.ktr" "$tmp/b_truth.ktr"
+    command -v python3 > /dev/null || { echo "skip: no python3 to read the JSON"; exit 77; }
+    python3 -c "import json; d=json.load(open('$tmp/sum.json')); assert d['sensors'] == 17 and d['imu_samples'] > 30000 and d['realtime_factor'] > 0, d"
+    "$kt" info "$tmp/a.ktr" --json > "$tmp/info.json"
+    python3 -c "import json; d=json.load(open('$tmp/info.json')); s=[x for x in d['streams'] if x['type']=='imu']; assert len(s) == 17, len(s); assert [p['label'] for p in d['calibration_phases']] == ['npose', 'transition', 'motion'], d['calibration_phases']"
+    "$kt" info "$tmp/a_truth.ktr" | grep -q "truth"
+    "$kt" evaluate body --truth "$tmp/a_truth.ktr" --est "$tmp/b_truth.ktr" --json "$tmp/m.json" > /dev/null
+    python3 -c "import json; d=json.load(open('$tmp/m.json')); assert d['summary']['orientation_total_rmse_deg'] < 1e-9 and d['summary']['position_rmse_m'] < 1e-12, d['summary']"
+    set +e
+    "$kt" simulate --motion "$walk" --suit full_bdy -o "$tmp/c.ktr" 2> "$tmp/log"; rc=$?
+    set -e
+    cat "$tmp/log"
+    [ "$rc" = 2 ]
+    grep -q "did you mean 'full_body'" "$tmp/log" ;;
   *) echo "unknown check $check"; exit 2 ;;
 esac
