@@ -12,3 +12,8 @@ kinetrack_library(kinetrack_core
 kinetrack_library(kinetrack_ahrs
   SOURCES ahrs/ahrs.cpp ahrs/ahrs_measurements.cpp ahrs/ahrs_params.cpp
   DEPS kinetrack_core kinetrack_config)
+
+# The full-body engine (issue 4): calibration, the joint-constrained fusion filter, contacts, outputs.
+kinetrack_library(kinetrack_body
+  SOURCES body/body_layout.cpp
+  DEPS kinetrack_ahrs kinetrack_core kinetrack_models kinetrack_io kinetrack_config fmt::fmt)

@@ -1,0 +1,2 @@
+# Tests of engine/body (the full-body engine).
+kinetrack_test(body_layout_test SOURCES body_layout_test.cpp DEPS kinetrack_body)
