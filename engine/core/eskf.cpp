@@ -57,7 +57,84 @@ UpdateResult Filter::count(ChannelId c, UpdateResult r, double chi2_for_stats) {
   return r;
 }
 
+void Filter::set_covariance_groups(std::vector<CovarianceGroup> groups) {
+  const int n = state_.error_dim();
+  std::vector<int> owner(static_cast<std::size_t>(n), -1);
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    const CovarianceGroup& G = groups[g];
+    if (G.dim <= 0 || G.offset < 0 || G.offset + G.dim > n) {
+      throw std::invalid_argument("Filter::set_covariance_groups: a group outside the error state");
+    }
+    for (int i = G.offset; i < G.offset + G.dim; ++i) {
+      if (owner[static_cast<std::size_t>(i)] >= 0) {
+        throw std::invalid_argument("Filter::set_covariance_groups: groups overlap");
+      }
+      owner[static_cast<std::size_t>(i)] = static_cast<int>(g);
+    }
+  }
+  if (std::find(owner.begin(), owner.end(), -1) != owner.end()) {
+    throw std::invalid_argument("Filter::set_covariance_groups: the groups do not cover the error state");
+  }
+  for (const BlockInfo& b : state_.blocks()) {  // a block may not straddle groups
+    for (int i = b.err_offset; i < b.err_offset + b.err_dim; ++i) {
+      if (owner[static_cast<std::size_t>(i)] != owner[static_cast<std::size_t>(b.err_offset)]) {
+        throw std::invalid_argument("Filter::set_covariance_groups: block " + b.name + " straddles two groups");
+      }
+    }
+  }
+  Eigen::MatrixXd& P = state_.covariance();
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      if (owner[static_cast<std::size_t>(i)] != owner[static_cast<std::size_t>(j)]) P(i, j) = 0.0;
+    }
+  }
+  groups_ = std::move(groups);
+  group_of_ = std::move(owner);
+}
+
+void Filter::predict_grouped(const Transition& F) {
+  Eigen::MatrixXd& P = state_.covariance();
+  const auto group_at = [&](int offset) { return group_of_[static_cast<std::size_t>(offset)]; };
+  touched_groups_.clear();
+  for (const auto& e : F.entries()) {
+    if (group_at(e.row) != group_at(e.col)) {
+      throw std::invalid_argument("Filter::predict: a transition couples two covariance groups");
+    }
+    if (std::find(touched_groups_.begin(), touched_groups_.end(), group_at(e.row)) == touched_groups_.end()) {
+      touched_groups_.push_back(group_at(e.row));
+    }
+  }
+  for (int g : touched_groups_) {
+    const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
+    Eigen::MatrixXd Fg = Eigen::MatrixXd::Identity(G.dim, G.dim);
+    for (const auto& e : F.entries()) {
+      if (group_at(e.row) != g) continue;
+      Fg.block(e.row - G.offset, e.col - G.offset, e.rows, e.cols) = F.matrix(e);
+    }
+    auto Pgg = P.block(G.offset, G.offset, G.dim, G.dim);
+    const Eigen::MatrixXd FP = Fg * Pgg;
+    Pgg.noalias() = FP * Fg.transpose();
+  }
+  for (const auto& q : F.noise()) {
+    if (group_at(q.row) != group_at(q.col)) {
+      throw std::invalid_argument("Filter::predict: process noise couples two covariance groups");
+    }
+    P.block(q.row, q.col, q.rows, q.cols) += F.matrix(q);
+    if (q.row != q.col) P.block(q.col, q.row, q.cols, q.rows) += F.matrix(q).transpose();
+  }
+  for (const CovarianceGroup& G : groups_) {
+    auto Pgg = P.block(G.offset, G.offset, G.dim, G.dim);
+    const Eigen::MatrixXd sym = 0.5 * (Pgg + Pgg.transpose());
+    Pgg = sym;
+  }
+  check_diagonal();
+}
+
 void Filter::predict(const Transition& F) {
+  if (grouped()) {
+    predict_grouped(F);
+    return;
+  }
   Eigen::MatrixXd& P = state_.covariance();
   const int n = static_cast<int>(P.rows());
   const auto& entries = F.entries();
@@ -124,8 +201,17 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx) {
     const Eigen::Vector3d d = dx.segment<3>(b.err_offset);
     if (d.squaredNorm() < 1e-16) continue;
     const Eigen::Matrix3d G = Eigen::Matrix3d::Identity() - 0.5 * math::skew(d);
-    const int n = static_cast<int>(P.rows());
     const int o = b.err_offset;
+    if (grouped()) {  // the block's rows and columns are zero outside its group
+      const CovarianceGroup& g = groups_[static_cast<std::size_t>(group_of_[static_cast<std::size_t>(o)])];
+      Eigen::Matrix<double, 3, Eigen::Dynamic> rows = G * P.block(o, g.offset, 3, g.dim);
+      const Eigen::Matrix3d P_bb = rows.middleCols<3>(o - g.offset) * G.transpose();
+      rows.middleCols<3>(o - g.offset) = 0.5 * (P_bb + P_bb.transpose());
+      P.block(o, g.offset, 3, g.dim) = rows;
+      P.block(g.offset, o, g.dim, 3) = rows.transpose();
+      continue;
+    }
+    const int n = static_cast<int>(P.rows());
     // P <- G P G^T with G = I outside this block: the block's rows become G P_b., its diagonal block G P_bb G^T,
     // and its columns the transpose of its rows. Writing the columns as that transpose (rather than a second
     // product P_.b G^T, which rounds differently) keeps P exactly symmetric.

@@ -25,8 +25,18 @@
 //   5. After every step the diagonal is checked: a non-finite or negative variance is floored and counted in
 //      `covariance_repairs()`, which a healthy run keeps at zero (tests assert it).
 //   6. Non-finite residuals or Jacobians are rejected before they reach the state (counted as kNonFinite).
+//
+// Grouped covariance (set_covariance_groups): the error state is cut into groups (a body's sensors) whose mutual
+// covariances are kept at zero. Prediction must not couple groups (it is applied per group: P_gg <- F_g P_gg F_g^T
+// + Q_g); an update of the groups it touches uses their exact joint covariance (block-diagonal across them), so
+// gain, gate and the touched groups' posterior marginals are exactly the dense filter's for that prior, and then
+// drops the cross-group covariance the update creates. Cost: O(w^2 M) for the touched groups' width w instead of
+// O(N^2 M): a body of 17 sensors costs per constraint what two sensors cost. The price is the discarded
+// correlation: information that reached a group through a neighbour can be counted again later, so the noise of
+// repeated constraints (joint laxities) must be honest. Tested against the dense filter (eskf_test).
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
@@ -241,6 +251,17 @@ class Filter {
 
   void set_update_form(UpdateForm f) { form_ = f; }
 
+  // Keeps the covariance block-diagonal by groups (see the header comment). Groups are [offset, offset + dim) of
+  // the error state: disjoint and together covering it (std::invalid_argument otherwise). The cross-group
+  // covariance present now is dropped. Grouped updates always use the symmetric downdate.
+  struct CovarianceGroup {
+    int offset = 0;
+    int dim = 0;
+  };
+  void set_covariance_groups(std::vector<CovarianceGroup> groups);
+  bool grouped() const { return !groups_.empty(); }
+  const std::vector<CovarianceGroup>& covariance_groups() const { return groups_; }
+
   // P <- F P F^T + Q. The nominal state is propagated by the model itself (it owns the strapdown).
   void predict(const Transition& F);
 
@@ -265,6 +286,9 @@ class Filter {
     return buf.data();
   }
   void inject_and_reset(const Eigen::VectorXd& dx);
+  void predict_grouped(const Transition& F);
+  template <int M>
+  UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
   void check_diagonal();
   UpdateResult count(ChannelId c, UpdateResult r, double chi2_for_stats);
 
@@ -282,6 +306,10 @@ class Filter {
     bool has_diag;
   };
   std::vector<Touched> touched_;
+  // Grouped covariance.
+  std::vector<CovarianceGroup> groups_;
+  std::vector<int> group_of_;       // per error index
+  std::vector<int> touched_groups_;  // scratch
 };
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -325,6 +353,7 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     result.decision = Decision::kRejectedNonFinite;
     return count(channel, result, 0.0);
   }
+  if (grouped()) return update_grouped(channel, m, gate, result);
   const Eigen::Index n = state_.error_dim();
   NxM<M> PHt(scratch(buf_pht_, n * M), n, M);
   Eigen::Matrix<double, M, M> S;
@@ -365,6 +394,78 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     P.noalias() -= AHt * K.transpose();
     P.noalias() += K * m.noise * K.transpose();
     P = 0.5 * (P + P.transpose()).eval();
+  }
+  inject_and_reset(dx_);
+  check_diagonal();
+  return count(channel, result, result.chi2);
+}
+
+template <int M>
+UpdateResult Filter::update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result) {
+  (void)gate;
+  const Eigen::MatrixXd& Pc = state_.covariance();
+  const auto& H = m.H();
+  // The touched groups, each once, and the stacked rows [at, at + dim) of their error dims.
+  touched_groups_.clear();
+  for (int i = 0; i < m.block_count(); ++i) {
+    const int g = group_of_[static_cast<std::size_t>(m.column(i).err_offset)];
+    if (std::find(touched_groups_.begin(), touched_groups_.end(), g) == touched_groups_.end()) {
+      touched_groups_.push_back(g);
+    }
+  }
+  int width = 0;
+  for (int g : touched_groups_) width += groups_[static_cast<std::size_t>(g)].dim;
+  NxM<M> PHt(scratch(buf_pht_, static_cast<size_t>(width) * M), width, M);
+  PHt.setZero();
+  // PHt rows of group g: P_gg H_g^T (the other groups' covariance with g is zero).
+  int at = 0;
+  for (int g : touched_groups_) {
+    const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      if (group_of_[static_cast<std::size_t>(c.err_offset)] != g) continue;
+      PHt.middleRows(at, G.dim).noalias() +=
+          Pc.block(G.offset, c.err_offset, G.dim, c.dim) * H.middleCols(c.col, c.dim).transpose();
+    }
+    at += G.dim;
+  }
+  Eigen::Matrix<double, M, M> S = m.noise;
+  at = 0;
+  for (int g : touched_groups_) {
+    const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      if (group_of_[static_cast<std::size_t>(c.err_offset)] != g) continue;
+      S.noalias() += H.middleCols(c.col, c.dim) * PHt.middleRows(at + c.err_offset - G.offset, c.dim);
+    }
+    at += G.dim;
+  }
+  S = 0.5 * (S + S.transpose()).eval();
+  Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
+  if (llt.info() != Eigen::Success) {
+    result.decision = Decision::kRejectedNumerical;
+    return count(channel, result, 0.0);
+  }
+  result.chi2 = m.residual.dot(llt.solve(m.residual));
+  if (!(result.chi2 <= result.threshold)) {
+    result.decision = Decision::kRejectedGate;
+    return count(channel, result, 0.0);
+  }
+  const Eigen::Matrix<double, M, M> I = Eigen::Matrix<double, M, M>::Identity();
+  const Eigen::Matrix<double, M, M> S_inv = llt.solve(I);
+  const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
+  Eigen::MatrixXd& P = state_.covariance();
+  dx_.setZero(state_.error_dim());
+  NxM<M> W(scratch(buf_w_, static_cast<size_t>(width) * M), width, M);
+  W.noalias() = PHt * L_inv.transpose();
+  const Eigen::Matrix<double, M, 1> Sr = S_inv * m.residual;
+  at = 0;
+  for (int g : touched_groups_) {
+    const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
+    dx_.segment(G.offset, G.dim).noalias() = PHt.middleRows(at, G.dim) * Sr;
+    P.block(G.offset, G.offset, G.dim, G.dim).noalias() -=
+        W.middleRows(at, G.dim) * W.middleRows(at, G.dim).transpose();
+    at += G.dim;
   }
   inject_and_reset(dx_);
   check_diagonal();

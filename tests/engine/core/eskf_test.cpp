@@ -777,3 +777,101 @@ TEST_F(EskfJacobianChecker, ScalarMeasurementAndOutOfStateBlocks) {
 
 }  // namespace
 }  // namespace kt::eskf
+
+// ---- grouped covariance -------------------------------------------------------------------------------------------
+
+namespace kt::eskf {
+namespace {
+
+// Three "sensors" of (q, p, v): 9 error dims each.
+struct Grouped {
+  State s;
+  std::vector<BlockRef<So3>> q;
+  std::vector<BlockRef<Rn<3>>> p, v;
+  std::vector<Filter::CovarianceGroup> groups;
+  explicit Grouped(std::mt19937& rng) {
+    for (int i = 0; i < 3; ++i) {
+      q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
+      p.push_back(s.add_vector<3>(indexed("p", i), random_vec3(rng), 0.1));
+      v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
+      groups.push_back({9 * i, 9});
+    }
+    // Block-diagonal SPD prior: each sensor correlated within itself only.
+    s.covariance().setZero();
+    for (int i = 0; i < 3; ++i) s.covariance().block(9 * i, 9 * i, 9, 9) = 0.05 * random_spd(9, rng, 0.3);
+  }
+};
+
+// From a block-diagonal prior, a grouped update gives exactly the dense filter's state and the dense posterior's
+// diagonal blocks of the touched groups (the gain only sees the touched groups' covariance, which is the same), and
+// zero cross-group covariance; an untouched group is unchanged. A second update then differs from the dense one
+// (the dropped correlation): the documented approximation.
+TEST(EskfGrouped, OneUpdateEqualsTheDenseFilterOnTheTouchedGroups) {
+  std::mt19937 rng(17);
+  Grouped g(rng);
+  Filter dense(g.s), grouped(g.s);
+  grouped.set_covariance_groups(g.groups);
+  ASSERT_TRUE(grouped.grouped());
+  const ChannelId cd = dense.add_channel("link", 3, 0.0), cg = grouped.add_channel("link", 3, 0.0);
+  Measurement<3> m;
+  m.residual = random_vec3(rng, 0.2);
+  m.add_jacobian(g.q[0], Mat3(random_matrix(3, 3, rng)));
+  m.add_jacobian(g.p[0], Mat3(-Mat3::Identity()));
+  m.add_jacobian(g.p[1], Mat3(Mat3::Identity()));
+  m.noise = 0.01 * Mat3::Identity();
+  ASSERT_TRUE(dense.update(cd, m).accepted());
+  ASSERT_TRUE(grouped.update(cg, m).accepted());
+  EXPECT_LT(max_abs(dense.state().minus(grouped.state())), kRefTol);
+  const MatrixXd& Pd = dense.state().covariance();
+  const MatrixXd& Pg = grouped.state().covariance();
+  for (int a = 0; a < 2; ++a) EXPECT_LT(max_abs(Pd.block(9 * a, 9 * a, 9, 9) - Pg.block(9 * a, 9 * a, 9, 9)), kRefTol);
+  EXPECT_GT(max_abs(Pd.block(0, 9, 9, 9)), 1e-4);  // the dense filter correlates the two sensors ...
+  EXPECT_EQ(max_abs(Pg.block(0, 9, 9, 9)), 0.0);   // ... the grouped one drops it
+  EXPECT_EQ(max_abs(Pg.block(18, 18, 9, 9) - g.s.covariance().block(18, 18, 9, 9)), 0.0);  // untouched
+  // The same measurement again: now the dense prior has the correlation, the grouped one does not.
+  ASSERT_TRUE(dense.update(cd, m).accepted());
+  ASSERT_TRUE(grouped.update(cg, m).accepted());
+  EXPECT_GT(max_abs(dense.state().minus(grouped.state())), 1e-6);
+  EXPECT_EQ(grouped.covariance_repairs(), 0u);
+}
+
+// Prediction is applied per group and equals the dense F P F^T + Q on each diagonal block; a transition or noise
+// that couples groups is a programming error.
+TEST(EskfGrouped, PredictionPerGroupAndCouplingsRejected) {
+  std::mt19937 rng(18);
+  Grouped g(rng);
+  Filter dense(g.s), grouped(g.s);
+  grouped.set_covariance_groups(g.groups);
+  Transition tr;
+  for (int i = 0; i < 3; ++i) {
+    tr.set(g.p[i], g.v[i], Mat3(0.01 * Mat3::Identity()));
+    tr.set(g.v[i], g.q[i], Mat3(random_matrix(3, 3, rng, 0.1)));
+    tr.add_noise(g.v[i], 1e-4);
+  }
+  dense.predict(tr);
+  grouped.predict(tr);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_LT(max_abs(dense.state().covariance().block(9 * a, 9 * a, 9, 9) -
+                      grouped.state().covariance().block(9 * a, 9 * a, 9, 9)),
+              kRefTol);
+  }
+  Transition bad;
+  bad.set(g.p[0], g.v[1], Mat3(Mat3::Identity()));
+  EXPECT_THROW(grouped.predict(bad), std::invalid_argument);
+  Transition bad_noise;
+  bad_noise.add_noise(g.p[0], g.v[1], Mat3(1e-3 * Mat3::Identity()));
+  EXPECT_THROW(grouped.predict(bad_noise), std::invalid_argument);
+}
+
+TEST(EskfGrouped, GroupsMustCoverTheStateWithoutSplittingBlocks) {
+  std::mt19937 rng(19);
+  Grouped g(rng);
+  Filter f(g.s);
+  EXPECT_THROW(f.set_covariance_groups({{0, 9}, {9, 9}}), std::invalid_argument);             // 18..26 uncovered
+  EXPECT_THROW(f.set_covariance_groups({{0, 10}, {9, 9}, {18, 9}}), std::invalid_argument);   // overlap
+  EXPECT_THROW(f.set_covariance_groups({{0, 4}, {4, 14}, {18, 9}}), std::invalid_argument);   // splits p0
+  EXPECT_NO_THROW(f.set_covariance_groups({{0, 27}}));
+}
+
+}  // namespace
+}  // namespace kt::eskf
