@@ -1,2 +1,3 @@
 # Tests of engine/body (the full-body engine).
 kinetrack_test(body_layout_test SOURCES body_layout_test.cpp DEPS kinetrack_body)
+kinetrack_test(body_measurements_test SOURCES body_measurements_test.cpp DEPS kinetrack_body)

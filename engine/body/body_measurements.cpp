@@ -1,0 +1,190 @@
+#include "engine/body/body_measurements.h"
+
+#include <cmath>
+#include <numbers>
+
+#include "engine/math/so3.h"
+
+namespace kt::body {
+
+using Eigen::Matrix3d;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+using math::skew;
+
+namespace {
+
+Matrix3d R_BS(const BodyLayout& layout, int sensor) { return layout.sensor(sensor).q_BS.toRotationMatrix(); }
+
+double wrap(double a) {
+  while (a > std::numbers::pi) a -= 2.0 * std::numbers::pi;
+  while (a < -std::numbers::pi) a += 2.0 * std::numbers::pi;
+  return a;
+}
+
+Quaterniond sensored_q_GB(const BodyLayout& layout, int sensor, std::span<const Quaterniond> q_GS) {
+  return (q_GS[static_cast<std::size_t>(sensor)] * layout.sensor(sensor).q_BS.conjugate()).normalized();
+}
+
+// Accumulates J_s += A M for every term of a segment orientation into per-sensor 3x3 Jacobians.
+struct ThetaJacobians {
+  std::array<int, 8> sensor{};
+  std::array<Matrix3d, 8> J;
+  int n = 0;
+  void add(int s, const Matrix3d& A) {
+    for (int i = 0; i < n; ++i) {
+      if (sensor[static_cast<std::size_t>(i)] == s) {
+        J[static_cast<std::size_t>(i)] += A;
+        return;
+      }
+    }
+    sensor[static_cast<std::size_t>(n)] = s;
+    J[static_cast<std::size_t>(n)] = A;
+    ++n;
+  }
+  // d(R_X u) = -R_X [u]x eta_X, times `sign`.
+  void add_vector(const SegmentOrientation& o, const Vector3d& u, double sign) {
+    const Matrix3d base = -sign * (o.q_GB.toRotationMatrix() * skew(u));
+    for (int k = 0; k < o.n_terms; ++k) add(o.terms[static_cast<std::size_t>(k)].sensor, base * o.terms[static_cast<std::size_t>(k)].M);
+  }
+};
+
+}  // namespace
+
+SegmentOrientation segment_orientation(const BodyLayout& layout, model::SegmentIndex segment,
+                                       std::span<const Quaterniond> q_GS) {
+  const SegmentRule& r = layout.rule(segment);
+  SegmentOrientation o;
+  if (r.rule == OrientationRule::kSensored || r.rule == OrientationRule::kRigid) {
+    o.q_GB = sensored_q_GB(layout, r.sensor, q_GS);
+    o.terms[0] = {r.sensor, R_BS(layout, r.sensor)};
+    o.n_terms = 1;
+    return o;
+  }
+  const Quaterniond qa = sensored_q_GB(layout, r.sensor, q_GS);
+  const Quaterniond qd = sensored_q_GB(layout, r.sensor_b, q_GS);
+  const Quaterniond Q = (qa.conjugate() * qd).normalized();
+  const Vector3d phi = math::log_quat(Q);
+  const Vector3d aphi = r.alpha * phi;
+  o.q_GB = (qa * math::exp_quat(aphi)).normalized();
+  const Matrix3d B = r.alpha * math::right_jacobian(aphi) * math::right_jacobian_inv(phi);
+  o.terms[0] = {r.sensor, (math::exp_mat(aphi).transpose() - B * Q.toRotationMatrix().transpose()) * R_BS(layout, r.sensor)};
+  o.terms[1] = {r.sensor_b, B * R_BS(layout, r.sensor_b)};
+  o.n_terms = 2;
+  return o;
+}
+
+void read_orientations(const eskf::State& state, std::span<const SensorBlocks> blocks, std::vector<Quaterniond>& q_GS) {
+  if (q_GS.size() != blocks.size()) q_GS.resize(blocks.size());
+  for (std::size_t i = 0; i < blocks.size(); ++i) q_GS[i] = state.quat(blocks[i].q);
+}
+
+eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink& link, const eskf::State& state,
+                                      std::span<const SensorBlocks> blocks, double sigma_m) {
+  // The orientations of every sensor the link uses (the others are not read).
+  std::vector<Quaterniond> q_GS(blocks.size());
+  for (const int s : link.sensors) q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  for (const int s : {link.sensor_a, link.sensor_b}) {
+    q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  }
+  const SensorAlignment& A = layout.sensor(link.sensor_a);
+  const SensorAlignment& Bs = layout.sensor(link.sensor_b);
+  const SegmentOrientation oa = segment_orientation(layout, link.segment_a, q_GS);
+  const SegmentOrientation ob = segment_orientation(layout, link.segment_b, q_GS);
+  const Vector3d p_a = state.vec(blocks[static_cast<std::size_t>(link.sensor_a)].p);
+  const Vector3d p_b = state.vec(blocks[static_cast<std::size_t>(link.sensor_b)].p);
+  Vector3d chain = p_a - oa.q_GB * A.r_B;
+  ThetaJacobians J;
+  J.add_vector(oa, A.r_B, 1.0);  // h contains + R_A r_a
+  for (const LinkStep& step : link.steps) {
+    const SegmentOrientation os = segment_orientation(layout, step.segment, q_GS);
+    chain += step.sign * (os.q_GB * step.offset_B);
+    J.add_vector(os, step.offset_B, -step.sign);  // h contains - sign R_k o_k
+  }
+  const Vector3d from_b = p_b - ob.q_GB * Bs.r_B;
+  J.add_vector(ob, Bs.r_B, -1.0);  // h contains - R_B r_b
+  eskf::Measurement<3> m;
+  m.residual = -(from_b - chain);
+  m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_b)].p, Matrix3d::Identity());
+  m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_a)].p, Matrix3d(-Matrix3d::Identity()));
+  for (int i = 0; i < J.n; ++i) {
+    m.add_jacobian(blocks[static_cast<std::size_t>(J.sensor[static_cast<std::size_t>(i)])].q, J.J[static_cast<std::size_t>(i)]);
+  }
+  m.noise = sigma_m * sigma_m * Matrix3d::Identity();
+  return m;
+}
+
+bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Vector3d& l_S) {
+  const model::SkeletonModel& m = layout.model();
+  const model::Landmark& L = m.landmark(landmark);
+  // Walk up from the landmark's segment through segments rigid to a sensored one.
+  model::SegmentIndex seg = L.segment;
+  Vector3d l_X = L.p_B;  // in the current segment's frame; rigid segments share the sensored segment's axes
+  while (layout.sensor_on(seg) < 0) {
+    const SegmentRule& r = layout.rule(seg);
+    if (r.rule != OrientationRule::kRigid) return false;
+    const model::SegmentIndex parent = m.segment(seg).parent;
+    if (!parent.valid() || layout.rule(parent).sensor != r.sensor ||
+        (layout.rule(parent).rule != OrientationRule::kSensored && layout.rule(parent).rule != OrientationRule::kRigid)) {
+      return false;
+    }
+    l_X += m.segment(seg).joint_offset_parent;
+    seg = parent;
+  }
+  sensor = layout.sensor_on(seg);
+  const SensorAlignment& s = layout.sensor(sensor);
+  l_S = s.q_BS.conjugate() * (l_X - s.r_B);
+  return true;
+}
+
+eskf::Measurement<3> contact_velocity_measurement(const eskf::State& state, const SensorBlocks& b,
+                                                  const Vector3d& gyro_S, const Vector3d& l_S, double sigma_mps) {
+  const Quaterniond q = state.quat(b.q);
+  const Matrix3d R = q.toRotationMatrix();
+  const Vector3d w = gyro_S - Vector3d(state.vec(b.bg));
+  const Vector3d wl = w.cross(l_S);
+  eskf::Measurement<3> m;
+  m.residual = -(Vector3d(state.vec(b.v)) + R * wl);
+  m.add_jacobian(b.v, Matrix3d::Identity());
+  m.add_jacobian(b.q, Matrix3d(-R * skew(wl)));
+  m.add_jacobian(b.bg, Matrix3d(R * skew(l_S)));
+  m.noise = sigma_mps * sigma_mps * Matrix3d::Identity();
+  return m;
+}
+
+eskf::Measurement<3> contact_position_measurement(const eskf::State& state, const SensorBlocks& b,
+                                                  const Vector3d& l_S, const Vector3d& p_contact_G, double sigma_xy,
+                                                  double sigma_z) {
+  const Matrix3d R = state.quat(b.q).toRotationMatrix();
+  eskf::Measurement<3> m;
+  m.residual = p_contact_G - (Vector3d(state.vec(b.p)) + R * l_S);
+  m.add_jacobian(b.p, Matrix3d::Identity());
+  m.add_jacobian(b.q, Matrix3d(-R * skew(l_S)));
+  m.noise = Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_z * sigma_z).asDiagonal();
+  return m;
+}
+
+eskf::Measurement<1> contact_height_measurement(const eskf::State& state, const SensorBlocks& b, const Vector3d& l_S,
+                                                double z_contact, double sigma_z) {
+  const Matrix3d R = state.quat(b.q).toRotationMatrix();
+  eskf::Measurement<1> m;
+  m.residual(0) = z_contact - (state.vec(b.p).z() + (R * l_S).z());
+  m.add_jacobian(b.p, Eigen::Matrix<double, 1, 3>(0.0, 0.0, 1.0));
+  m.add_jacobian(b.q, Eigen::Matrix<double, 1, 3>(-(R * skew(l_S)).row(2)));
+  m.noise(0, 0) = sigma_z * sigma_z;
+  return m;
+}
+
+eskf::Measurement<1> heading_measurement(const eskf::State& state, const SensorBlocks& b, const Vector3d& m_S,
+                                         double beta_ref, double sigma_rad) {
+  const Matrix3d R = state.quat(b.q).toRotationMatrix();
+  const Vector3d m_G = R * m_S;
+  eskf::Measurement<1> m;
+  m.residual(0) = wrap(beta_ref - std::atan2(m_G.y(), m_G.x()));
+  // d beta / d(R dtheta) = [-m_z m_x / h^2, -m_z m_y / h^2, 1]; heading only keeps the vertical part: e_z^T R.
+  m.add_jacobian(b.q, Eigen::Matrix<double, 1, 3>(R.row(2)));
+  m.noise(0, 0) = sigma_rad * sigma_rad;
+  return m;
+}
+
+}  // namespace kt::body

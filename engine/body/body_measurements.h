@@ -1,0 +1,83 @@
+#pragma once
+// The measurement models of the full-body filter (engine/body/body_filter.h), as free functions of the error
+// state, each Jacobian-checked against finite differences (tests/engine/body/body_measurements_test.cpp).
+//
+// Per sensor s the state has q_GS (SO(3), right error dtheta_s), p_s (m, the sensor point in G), v_s (m/s) and
+// b_g,s (rad/s, gyroscope bias). A segment X's orientation is a function of the sensors' (BodyLayout rules); its
+// right perturbation is linear in theirs:
+//   q_GB(X) = q_hat_GB(X) Exp(eta_X),  eta_X = sum_k M_k dtheta_{s_k}
+//     sensored by s:      M = R_BS                              (q_GS q_BS^-1 = q_GB Exp(R_BS dtheta))
+//     rigid to X' (s):    M = R_BS of s
+//     between A and D:    Q = q_A^-1 q_D, phi = Log(Q), q = q_A Exp(alpha phi);
+//                         M_A = [R(alpha phi)^T - alpha J_r(alpha phi) J_r^-1(phi) R_Q^T] R_BS(A)
+//                         M_D = alpha J_r(alpha phi) J_r^-1(phi) R_BS(D)
+// and a vector fixed in X moves as d(R_X u) = -R_X [u]x eta_X.
+//
+//   link (MVN eqs. 6-8, C = [I -I]): the far segment B's origin from its own sensor and from A's chain agree,
+//     h = (p_b - R_B r_b) - (p_a - R_A r_a + sum_steps sign R_k o_k) = 0,   noise sum over the path's joints of
+//     (laxity position_sigma)^2 I;
+//   contact velocity: a landmark rigid to sensor s's segment, lever arm l_S in S, is still:
+//     h = v_s + R_GS ((w_S - b_g) x l_S) = 0;
+//   contact position: the landmark is at p_c (its touch-down point; or only at height z_c):
+//     h = p_s + R_GS l_S = p_c;
+//   heading: the horizontal direction of the magnetometer's field in G matches the reference field's:
+//     h = beta(R_GS m_S) = atan2(m_G.y, m_G.x),  z = beta_ref,  H_dtheta = e_z^T R_GS (heading only: a field error
+//     never tilts the sensor; the inclination comes from the accelerations through the joints and contacts).
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <array>
+#include <span>
+
+#include "engine/body/body_layout.h"
+#include "engine/core/eskf.h"
+
+namespace kt::body {
+
+struct SensorBlocks {
+  eskf::BlockRef<eskf::So3> q;
+  eskf::BlockRef<eskf::Rn<3>> p, v, bg;
+};
+
+// eta_X = sum of M dtheta over at most two sensors.
+struct OrientationTerm {
+  int sensor = -1;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+};
+struct SegmentOrientation {
+  Eigen::Quaterniond q_GB = Eigen::Quaterniond::Identity();
+  std::array<OrientationTerm, 2> terms;
+  int n_terms = 0;
+};
+// The segment's orientation and its perturbation terms, from the sensors' current q_GS (suit order).
+SegmentOrientation segment_orientation(const BodyLayout& layout, model::SegmentIndex segment,
+                                       std::span<const Eigen::Quaterniond> q_GS);
+
+// The sensors' nominal orientations, read from the state (suit order).
+void read_orientations(const eskf::State& state, std::span<const SensorBlocks> blocks,
+                       std::vector<Eigen::Quaterniond>& q_GS);
+
+eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink& link, const eskf::State& state,
+                                      std::span<const SensorBlocks> blocks, double sigma_m);
+
+// A landmark's lever arm from a sensor, in the sensor frame: the landmark must be on the sensor's segment or on a
+// segment rigid to it (the toe tip from the foot's sensor). Returns false (and leaves l_S) otherwise.
+bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Eigen::Vector3d& l_S);
+
+eskf::Measurement<3> contact_velocity_measurement(const eskf::State& state, const SensorBlocks& b,
+                                                  const Eigen::Vector3d& gyro_S, const Eigen::Vector3d& l_S,
+                                                  double sigma_mps);
+// Position pin (all three axes: sigma_xy horizontally, sigma_z vertically).
+eskf::Measurement<3> contact_position_measurement(const eskf::State& state, const SensorBlocks& b,
+                                                  const Eigen::Vector3d& l_S, const Eigen::Vector3d& p_contact_G,
+                                                  double sigma_xy, double sigma_z);
+// Height only.
+eskf::Measurement<1> contact_height_measurement(const eskf::State& state, const SensorBlocks& b,
+                                                const Eigen::Vector3d& l_S, double z_contact, double sigma_z);
+
+// Heading from the field direction (m_S in any unit; only its direction matters). beta_ref: the reference field's
+// heading in G (rad). sigma_rad: the heading noise.
+eskf::Measurement<1> heading_measurement(const eskf::State& state, const SensorBlocks& b, const Eigen::Vector3d& m_S,
+                                         double beta_ref, double sigma_rad);
+
+}  // namespace kt::body
