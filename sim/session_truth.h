@@ -1,17 +1,20 @@
 #pragma once
-// The truth of a whole capture SESSION around a clip (docs/session_truth.md): a static calibration pose, a smooth
-// transition into the clip's first frame, the clip started from rest, and optionally a path that carries all of it.
+// The truth of a whole capture SESSION around a sequence of clips (docs/session_truth.md): a static calibration
+// pose, a smooth transition into the first clip's first frame, the clip started from rest, and, for a sequence (or
+// a clip repeated), each next clip placed where the previous one ended and joined to it through rest; optionally a
+// path that carries all of it.
 //
 // Phases (session time t, s):
 //   calibration [0, T_c]            the model's calibration pose (npose: model::reference_pose; tpose: the same with
 //                                    the upper arms abducted 90 deg about their X axes, RightUpperArm -90 deg,
-//                                    LeftUpperArm +90 deg, as in models/mappings/cmu_to_human23.yaml), at the clip
-//                                    start's horizontal root position and heading, the lowest floor landmark at z = 0;
-//                                    every velocity, acceleration and rate is zero.
+//                                    LeftUpperArm +90 deg, as in models/mappings/cmu_to_human23.yaml), at the first
+//                                    clip start's horizontal root position and heading, the lowest floor landmark at
+//                                    z = 0; every velocity, acceleration and rate is zero.
 //   transition  [T_c, T_c + T_t]    u = (t - T_c) / T_t, s = S7(u) = 35u^4 - 84u^5 + 70u^6 - 20u^7 (s', s'', s'''
-//                                    zero at both ends), per segment phi = Log(q_cal^-1 q_clip(0)):
-//                                      q_GB = q_cal Exp(s phi),  w_B = phi ds/dt,  dw_B = phi d2s/dt2,
-//                                    the root origin p = p_cal + s (p_clip(0) - p_cal) (v, a: the same with ds, d2s),
+//                                    zero at both ends), per segment phi = Log(q_from^-1 q_to) (from: the
+//                                    calibration pose; to: the clip's first frame):
+//                                      q_GB = q_from Exp(s phi),  w_B = phi ds/dt,  dw_B = phi d2s/dt2,
+//                                    the root origin p = p_from + s (p_to - p_from) (v, a: the same with ds, d2s),
 //                                    every other origin by propagate_chain (joints connected exactly).
 //   motion      [T_m, t_end]        T_m = T_c + T_t; the clip at the warped time tau(t - T_m), whose rate is
 //                                    tau' = S5((t - T_m) / T_r) over the ramp T_r, then 1: the clip starts from rest
@@ -20,19 +23,34 @@
 //                                      w_B = w_clip tau',  dw_B = dw_clip tau'^2 + w_clip tau'';
 //                                    tau = T_r I5(u) during the ramp (T_r / 2 at its end), then t - T_m - T_r / 2;
 //                                    t_end is where tau reaches the clip's end.
-// The path (sim/path.h) then carries every state at every t (carry_state): the path time is t - T_m, so the
-// calibration and the transition happen at rest at the path's start; yaw = psi(t) - psi_clip for heading follow
-// (psi_clip the clip's start heading: the body faces the path tangent), 0 for fixed; o = the root's horizontal start
-// (carry add) plus, for replace_horizontal, the clip's straight-line drift v_drift tau (v_drift = the root's
-// horizontal displacement over the clip / its duration).
+// A sequence of clips (or `repeat`, `duration_s`): every clip instance but the last ends with the stop ramp (the
+// mirror of the start ramp: tau' = 1 - S5((t_m - T_clip) / T_r), at rest at its last frame at t_m = T_clip + T_r),
+// then a `transition` of T_t from its last state to the next instance's first state (the same blend, both ends at
+// rest), then that instance's `motion` from its start ramp. Instance k is PLACED by a constant rigid motion about
+// the vertical so that it starts where instance k - 1 ended (root horizontal position and heading):
+//   p' = Rz(yaw_k) (p - b_k) + e_k,  v' = Rz v,  a' = Rz a,  q_GB' = Rz q_GB,  w_G' = Rz w_G,  w_B, dw_B unchanged,
+// b_k = (x, y, 0) of the clip's own root start, e_k = (x, y, 0) of instance k - 1's placed root end, yaw_k =
+// psi_end(k - 1) - psi_start(k) (headings of the root's forward axis X_B, placed end and own start); instance 0 is
+// not moved (yaw 0, e_0 = b_0). Heights are the clips' own (each stands on z = 0).
+// The path (sim/path.h) then carries every state at every t (carry_state): the path time is t - T_m (T_m of the
+// first instance), so the calibration and the first transition happen at rest at the path's start; yaw = psi(t) -
+// psi_clip for heading follow (psi_clip the first clip's start heading: the body faces the path tangent), 0 for
+// fixed; o = e_0, the first clip's horizontal root start, for carry add (the placed clips continue its
+// displacement); for replace_horizontal o = e_k + Rz(yaw_k) v_drift tau, the placed straight-line progression of the
+// instance k playing (v_drift = its clip's root horizontal displacement over the clip / its duration; during the
+// transition into k, o = e_k at rest): instance k - 1's progression ends exactly at e_k, so o is C2 across junctions.
 // Every derivative is exact and every state is continuous with its first two derivatives across every phase
 // boundary, so strapdown of the synthesised signals reproduces the truth.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
 
+#include <cstddef>
+#include <initializer_list>
 #include <optional>
+#include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "config/config.h"
@@ -44,18 +62,24 @@
 namespace kt::sim {
 
 struct SessionOptions {
-  std::string calibration_pose = "npose";  // npose | tpose | none (none: no calibration and no transition)
+  std::string calibration_pose = "npose";  // npose | tpose | none (none: no calibration and no first transition)
   double calibration_s = 3.0;              // s, static in the calibration pose (>= 0)
-  double transition_s = 2.0;               // s, calibration pose to the clip's first frame (> 0 unless none)
-  double ramp_s = 1.0;                     // s, the clip's time-warp ramp from rest (> 0 unless none)
-  // clip: the session ends with the clip. path: when a path outlasts the clip, the clip slows to rest over ramp_s
-  // at its end (the mirror of the start ramp) and the body holds its last pose while the path carries it on to the
-  // path's end (a skier's tuck, a skater's glide): phase "hold". Needs a clip of at least ramp_s.
+  double transition_s = 2.0;               // s, calibration pose to the clip's first frame, and clip to clip (> 0
+                                           // unless none with a single clip)
+  double ramp_s = 1.0;                     // s, the clips' time-warp ramps from and to rest (> 0 unless none with a
+                                           // single clip)
+  // clip: the session ends with the last clip. path: when a path outlasts the clips, the last clip slows to rest
+  // over ramp_s at its end (the mirror of the start ramp) and the body holds its last pose while the path carries
+  // it on to the path's end (a skier's tuck, a skater's glide): phase "hold". Needs a last clip of at least ramp_s.
   std::string until = "clip";
+  int repeat = 1;           // passes: the clip sequence is played this many times (>= 1)
+  double duration_s = 0.0;  // s, >= 0; > 0: the sequence keeps repeating (clip by clip, after `repeat` passes)
+                            // until the session reaches at least this long, and ends at the end of a clip
 };
 const config::Schema<SessionOptions>& session_options_schema();
 // Reads the map `node` (e.g. `session:` of a scene file) into `out`; ConfigError at file:line:key for an unknown
-// key, a bad value, a negative duration, or a zero transition_s / ramp_s with a calibration pose.
+// key, a bad value, a negative duration, a repeat below 1, or a zero transition_s / ramp_s with a calibration pose
+// or with chaining (repeat > 1 or duration_s > 0).
 void load_session_options(const YAML::Node& node, const std::string& file, SessionOptions& out);
 // "" when valid, else "key: message".
 std::string validate(const SessionOptions& options);
@@ -64,20 +88,67 @@ struct SessionPhase {
   std::string label;  // "npose" | "tpose" | "transition" | "motion" | "hold"
   double t_start_s = 0.0;
   double t_end_s = 0.0;
+  // The clip instance the phase plays (motion, hold) or leads into (transition), 0-based over the unrolled
+  // sequence; -1 for the calibration pose.
+  int clip_index = -1;
+  std::string clip;  // that instance's clip name ("" when unnamed, and for the calibration pose)
+};
+
+// Which clip instance plays at a session time, and at which clip time (s).
+struct ClipTime {
+  int index = 0;
+  double t_s = 0.0;
+};
+
+// One clip of the unrolled sequence, as placed in the session (G before the path's carry).
+struct ClipInstance {
+  int index = 0;                   // 0-based over the unrolled sequence
+  int source = 0;                  // into the constructor's clips
+  std::string name;                // "" when unnamed
+  double t_clip_s = 0.0;           // s, the clip's own duration
+  double t_transition_s = 0.0;     // s, session time at which its transition starts (= t_motion_s without one)
+  double t_motion_s = 0.0;         // s, T_m of this instance: its motion (start ramp) begins
+  double t_motion_end_s = 0.0;     // s, its motion phase ends (at rest at its last frame when stop_ramp)
+  bool stop_ramp = false;          // it ends with the stop ramp (every instance but the last; the last with a hold)
+  // The placement p' = Rz(yaw_rad) (p - pivot_G) + start_G (z = 0 in both: a horizontal move).
+  double yaw_rad = 0.0;
+  Eigen::Vector3d pivot_G = Eigen::Vector3d::Zero();  // m, the clip's own root start, horizontal
+  Eigen::Vector3d start_G = Eigen::Vector3d::Zero();  // m, where it is placed: the previous instance's root end
+  Eigen::Quaterniond q_yaw = Eigen::Quaterniond::Identity();  // Rz(yaw_rad)
+  Eigen::Vector3d drift_G = Eigen::Vector3d::Zero();  // m/s, placed straight-line horizontal drift of the root
+  double heading_start_rad = 0.0;  // rad, ccw from north: the root's forward axis at its first frame, placed
+  double heading_end_rad = 0.0;    // the same at its last frame
 };
 
 class SessionTruth : public KinematicSource {
  public:
-  // `clip` (a human23-like model: a tpose needs RightUpperArm and LeftUpperArm) must outlive the session. `floor`:
-  // the landmarks the calibration pose stands on (empty: every contact-candidate landmark). std::invalid_argument
-  // for invalid options (validate), a tpose without the arm segments, or a clip of zero duration.
+  // A session over a sequence of clips, played in order (the same clip may appear many times), `repeat` times and
+  // then, with duration_s > 0, further clips of the sequence until the session lasts duration_s. All clips must
+  // have the same model (segments, parents, joint offsets) and outlive the session. `floor`: the landmarks the
+  // calibration pose stands on (empty: every contact-candidate landmark). `names`: one per clip (phases, instances)
+  // or empty. std::invalid_argument for no clip, invalid options (validate), a tpose without the arm segments, a clip
+  // of zero duration, clips of different models, a chained clip shorter than ramp_s, or zero transition_s / ramp_s
+  // with more than one instance.
+  SessionTruth(std::vector<const KinematicSource*> clips, const SessionOptions& options,
+               std::optional<Path> path = std::nullopt, std::vector<model::LandmarkIndex> floor = {},
+               std::vector<std::string> names = {});
+  // MotionTruth clips stand on the first clip's floor landmarks (heels and toe tips) and are named by source().
+  // (A span, not a vector, so that a braced pair of pointers never matches it through the iterator-pair
+  // constructor; a std::vector<const MotionTruth*> converts.)
+  SessionTruth(std::span<const MotionTruth* const> clips, const SessionOptions& options,
+               std::optional<Path> path = std::nullopt);
+  // The same for a braced list: SessionTruth({&walk, &run}, options).
+  SessionTruth(std::initializer_list<const MotionTruth*> clips, const SessionOptions& options,
+               std::optional<Path> path = std::nullopt)
+      : SessionTruth(std::span<const MotionTruth* const>(clips.begin(), clips.size()), options, std::move(path)) {}
+  // The one-clip sessions.
   SessionTruth(const KinematicSource& clip, const SessionOptions& options, std::optional<Path> path = std::nullopt,
                std::vector<model::LandmarkIndex> floor = {});
-  // A MotionTruth stands on its mapping's floor landmarks (heels and toe tips).
   SessionTruth(const MotionTruth& clip, const SessionOptions& options, std::optional<Path> path = std::nullopt);
 
-  const model::SkeletonModel& model() const override { return clip_.model(); }
+  const model::SkeletonModel& model() const override { return clips_.front()->model(); }
   double t_end_s() const override { return t_end_; }
+  // Allocation-free with a reused vector, O(segments) (the phase by binary search over the phase starts).
   void evaluate(double t_s, std::vector<SegmentState>& out) const override;
   // The same before the path's carry: the body in the frame the path carries (the ground a skier or skater stands
   // on, level at z = 0). Contact truth and insole loads are defined in it. Without a path it equals evaluate().
@@ -86,30 +157,43 @@ class SessionTruth : public KinematicSource {
   const SessionOptions& options() const { return options_; }
   const std::optional<Path>& path() const { return path_; }
   const std::vector<SessionPhase>& phases() const { return phases_; }
-  double motion_start_s() const { return t_motion_; }  // T_m
-  // The clip time played at session time t_s: 0 before the motion phase, tau(t_s - T_m) during it.
-  double clip_time(double t_s) const;
-  // The clip's start heading (rad, ccw from north: the root's forward axis at clip time 0) and horizontal start.
-  double clip_heading_rad() const { return heading_; }
-  const Eigen::Vector3d& clip_start_G() const { return o_G_; }
-  // The calibration pose before the path's carry (G; at rest).
+  const std::vector<ClipInstance>& instances() const { return instances_; }
+  double motion_start_s() const { return instances_.front().t_motion_s; }  // T_m of the first instance
+  // The instance playing at session time t_s and its clip time: {0, 0} before the first motion, {k, 0} during the
+  // transition into instance k, {k, tau_k(t_s - T_m,k)} during its motion (and the hold).
+  ClipTime clip_at(double t_s) const;
+  // The first clip's start heading (rad, ccw from north: the root's forward axis at clip time 0) and horizontal
+  // start: the references of the path's carry.
+  double clip_heading_rad() const { return instances_.front().heading_start_rad; }
+  const Eigen::Vector3d& clip_start_G() const { return instances_.front().start_G; }
+  // The calibration pose before the path's carry (G; at rest; empty with calibration_pose none).
   const std::vector<SegmentState>& calibration_states() const { return cal_; }
 
  private:
-  void warp(double t_m, double& tau, double& dtau, double& ddtau) const;
+  enum class Kind { kCalibration, kTransition, kMotion };  // kMotion also for the hold
+  struct PhaseRef {
+    Kind kind = Kind::kMotion;
+    int instance = 0;
+  };
+  std::size_t phase_at(double t_s) const;
+  void warp(const ClipInstance& c, double t_m, double& tau, double& dtau, double& ddtau) const;
+  void push_phase(const std::string& label, double t0, double t1, Kind kind, int instance);
 
-  const KinematicSource& clip_;
+  std::vector<const KinematicSource*> clips_;
   SessionOptions options_;
   std::optional<Path> path_;
   std::vector<SessionPhase> phases_;
-  double t_cal_ = 0.0, t_motion_ = 0.0, t_end_ = 0.0;
-  double t_hold_ = -1.0;  // motion time at which the stop ramp starts (the clip's end); < 0: no stop ramp
-  double heading_ = 0.0;
-  Eigen::Vector3d o_G_ = Eigen::Vector3d::Zero();      // the root's horizontal start (z = 0)
-  Eigen::Vector3d drift_G_ = Eigen::Vector3d::Zero();  // m/s, the clip's straight-line horizontal drift
-  std::vector<SegmentState> cal_;                      // calibration pose, at rest
-  std::vector<Eigen::Vector3d> phi_;                   // per segment, Log(q_cal^-1 q_clip(0))
-  Eigen::Vector3d root_delta_ = Eigen::Vector3d::Zero();  // p_clip(0) - p_cal of the root
+  std::vector<double> phase_start_;  // phases_[j].t_start_s
+  std::vector<PhaseRef> phase_ref_;  // per phase
+  std::vector<ClipInstance> instances_;
+  double t_end_ = 0.0;
+  std::vector<SegmentState> cal_;  // calibration pose, at rest
+  // Per instance k, the transition into it (k = 0: from the calibration pose; unused without one), flattened
+  // [k * segments + i]: the start orientation and phi = Log(q_from^-1 q_to); per instance the root's start and
+  // p_to - p_from.
+  std::vector<Eigen::Quaterniond> from_q_;
+  std::vector<Eigen::Vector3d> phi_;
+  std::vector<Eigen::Vector3d> from_root_, root_delta_;
 };
 
 }  // namespace kt::sim

@@ -5,10 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <limits>
 #include <numbers>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "config/config.h"
@@ -25,6 +27,88 @@ const std::string kWalk = std::string(KINETRACK_SOURCE_DIR) + "/data/mocap/cmu_0
 const MotionTruth& walk() {
   static const MotionTruth t =
       MotionTruth::from_file(kWalk, load_skeleton_mapping(default_mapping_path("cmu_to_human23")));
+  return t;
+}
+
+// A synthetic clip on a model (by default the walk's, so that it chains with the walk): the body in its reference
+// pose, turning, drifting and bobbing, every segment rocking about its own axis n_i:
+//   q_GB = Rz(psi) q_ref Exp(theta n),  w_B = psi' g + theta' n,  dw_B = psi'' g - psi' theta' n x g + theta'' n,
+// g = R(q_ref Exp(theta n))^T e_z (Rz(psi) turns about e_z, Exp(theta n) about the fixed n); the root origin an
+// analytic curve, every other origin by propagate_chain. Exact derivatives, so the session's checks apply to it.
+class Sway : public KinematicSource {
+ public:
+  Sway(const model::SkeletonModel& m, double duration_s, double turn_rad) : m_(m), t_end_(duration_s), turn_(turn_rad) {
+    const model::ReferencePose rp = model::reference_pose(m, 0.0, Vector3d(0.5, -0.3, 0.0));
+    model::PoseData pose(m);
+    model::forward_kinematics(m, rp.p_G_root, rp.q_parent_child, pose);
+    q_ref_ = pose.q_GB;
+    p0_ = pose.p_G[0];
+    for (int i = 0; i < m.segment_count(); ++i) {
+      axis_.push_back(Vector3d(std::sin(i + 0.3), std::cos(1.3 * i), 0.5).normalized());
+      omega_.push_back(1.0 + 0.1 * i);
+    }
+  }
+  const model::SkeletonModel& model() const override { return m_; }
+  double t_end_s() const override { return t_end_; }
+  void evaluate(double t, std::vector<SegmentState>& out) const override {
+    out.resize(static_cast<std::size_t>(m_.segment_count()));
+    const double psi = 0.4 + turn_ * std::sin(0.6 * t), dpsi = 0.6 * turn_ * std::cos(0.6 * t),
+                 ddpsi = -0.36 * turn_ * std::sin(0.6 * t);
+    const Quaterniond rz(Eigen::AngleAxisd(psi, Vector3d::UnitZ()));
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const double w = omega_[i], a = 0.15;
+      const double th = a * std::sin(w * t + 0.7 * i), dth = a * w * std::cos(w * t + 0.7 * i),
+                   ddth = -a * w * w * std::sin(w * t + 0.7 * i);
+      const Vector3d& n = axis_[i];
+      const Quaterniond body = q_ref_[i] * Quaterniond(Eigen::AngleAxisd(th, n));
+      const Vector3d g = body.conjugate() * Vector3d::UnitZ();
+      out[i].q_GB = rz * body;
+      out[i].w_B = dpsi * g + dth * n;
+      out[i].dw_B = ddpsi * g - dpsi * dth * n.cross(g) + ddth * n;
+    }
+    out[0].p_G = p0_ + Vector3d(0.25 * t + 0.05 * std::sin(1.1 * t), 0.1 * std::sin(0.7 * t), 0.02 * std::sin(1.9 * t));
+    out[0].v_G = Vector3d(0.25 + 0.055 * std::cos(1.1 * t), 0.07 * std::cos(0.7 * t), 0.038 * std::cos(1.9 * t));
+    out[0].a_G = Vector3d(-0.0605 * std::sin(1.1 * t), -0.049 * std::sin(0.7 * t), -0.0722 * std::sin(1.9 * t));
+    propagate_chain(m_, out);
+  }
+
+ private:
+  const model::SkeletonModel& m_;
+  double t_end_, turn_;
+  std::vector<Quaterniond> q_ref_;
+  Vector3d p0_;
+  std::vector<Vector3d> axis_;
+  std::vector<double> omega_;
+};
+
+const Sway& sway() {
+  static const Sway s(walk().model(), 3.0, 0.5);
+  return s;
+}
+
+// A second CMU clip from ../shared/data (nullptr when absent), and the walk again, both built with the same body
+// dimensions (the walk's estimates) so that their models are the same and they can be chained.
+const std::string kSharedMocap = std::string(KINETRACK_SHARED_DATA) + "/mocap";
+MotionTruthOptions fixed_body() {
+  MotionTruthOptions o;
+  o.body.height = walk().calibration().height_m;
+  o.body.arm_span = walk().calibration().arm_span_model_m;
+  o.estimate_height = false;
+  o.estimate_arm_span = false;
+  return o;
+}
+const MotionTruth* shared_clip(const std::string& file) {
+  const std::string path = kSharedMocap + "/" + file;
+  if (!std::ifstream(path)) return nullptr;
+  return new MotionTruth(  // leaked on purpose: lives for the test binary, like walk()
+      MotionTruth::from_file(path, load_skeleton_mapping(default_mapping_path("cmu_to_human23")), fixed_body()));
+}
+const MotionTruth* runjog() {
+  static const MotionTruth* t = shared_clip("cmu_02_03_runjog.bvh");
+  return t;
+}
+const MotionTruth* walk_fixed() {
+  static const MotionTruth* t = runjog() ? shared_clip("cmu_02_01_walk.bvh") : nullptr;
   return t;
 }
 
@@ -65,10 +149,10 @@ TEST(SessionTruth, PhasesAndClipTime) {
   EXPECT_DOUBLE_EQ(s.phases()[1].t_end_s, 5.0);
   // the ramp plays T_r / 2 of clip time over T_r: the motion lasts the clip plus T_r / 2
   EXPECT_NEAR(s.t_end_s(), 5.0 + walk().t_end_s() + 0.5, 1e-12);
-  EXPECT_DOUBLE_EQ(s.clip_time(4.0), 0.0);
-  EXPECT_NEAR(s.clip_time(6.0), 0.5, 1e-15);  // the ramp's end: I5(1) T_r
-  EXPECT_NEAR(s.clip_time(7.0), 1.5, 1e-15);
-  EXPECT_NEAR(s.clip_time(s.t_end_s()), walk().t_end_s(), 1e-12);
+  EXPECT_DOUBLE_EQ(s.clip_at(4.0).t_s, 0.0);
+  EXPECT_NEAR(s.clip_at(6.0).t_s, 0.5, 1e-15);  // the ramp's end: I5(1) T_r
+  EXPECT_NEAR(s.clip_at(7.0).t_s, 1.5, 1e-15);
+  EXPECT_NEAR(s.clip_at(s.t_end_s()).t_s, walk().t_end_s(), 1e-12);
   const SessionTruth none(walk(), options("none"));
   ASSERT_EQ(none.phases().size(), 1u);
   EXPECT_EQ(none.motion_start_s(), 0.0);
@@ -123,11 +207,49 @@ TEST(SessionTruth, CalibrationIsStaticInThePoseOnTheFloor) {
 }
 
 // The sessions every continuity and derivative check runs on: no path, and the walk carried along each preset.
+// A case with `clips` plays that sequence (with the options' repeat and duration_s); without, the walk alone through
+// the MotionTruth constructor.
 struct Case {
   std::string name;
   SessionOptions options;
   std::optional<Path> path;
+  std::vector<const KinematicSource*> clips = {};
+  std::vector<std::string> names = {};
 };
+SessionTruth make_session(const Case& c) {
+  if (c.clips.empty()) return SessionTruth(walk(), c.options, c.path);
+  return SessionTruth(c.clips, c.options, c.path, walk().floor_landmarks(), c.names);
+}
+SessionOptions repeated(const std::string& pose, int repeat) {
+  SessionOptions o = options(pose);
+  o.repeat = repeat;
+  return o;
+}
+// The chained sessions: the walk repeated (each repeat placed where the last ended), the walk and the synthetic clip,
+// with and without a path (add and replace_horizontal carry), a hold after the last clip, duration_s, and two CMU
+// clips when ../shared/data is there.
+std::vector<Case> chain_cases() {
+  std::vector<Case> c;
+  const std::vector<const KinematicSource*> walk3 = {&walk()};
+  c.push_back({"walk x3, tpose", repeated("tpose", 3), std::nullopt, walk3});
+  c.push_back({"walk x3, npose, walk_square", repeated("npose", 3), load_path_file(default_path_preset("walk_square")),
+               walk3});
+  c.push_back({"walk x3, none, ice_rink", repeated("none", 3), load_path_file(default_path_preset("ice_rink_oval")),
+               walk3});
+  c.push_back({"walk+sway+walk, tpose", options("tpose"), std::nullopt, {&walk(), &sway(), &walk()},
+               {"walk", "sway", "walk"}});
+  SessionOptions hold = repeated("npose", 2);
+  hold.until = "path";
+  c.push_back({"walk+sway x2, track, until path", hold, load_path_file(default_path_preset("running_track")),
+               {&walk(), &sway()}});
+  SessionOptions lasting = options("none");
+  lasting.duration_s = 20.0;
+  c.push_back({"sway+walk, 20 s", lasting, std::nullopt, {&sway(), &walk()}});
+  if (runjog()) {
+    c.push_back({"walk+runjog (shared), tpose", repeated("tpose", 2), std::nullopt, {walk_fixed(), runjog()}});
+  }
+  return c;
+}
 std::vector<Case> cases() {
   std::vector<Case> c;
   c.push_back({"tpose, no path", options("tpose"), std::nullopt});
@@ -139,6 +261,7 @@ std::vector<Case> cases() {
   SessionOptions hold = options("tpose");
   hold.until = "path";
   c.push_back({"tpose, ski_slope, until path", hold, load_path_file(default_path_preset("ski_slope"))});
+  for (Case& chain : chain_cases()) c.push_back(std::move(chain));
   return c;
 }
 
@@ -161,7 +284,7 @@ struct Mismatch {
 // first derivatives move by at most their derivative times 2e-9 s (|a| < 1e3 m/s^2, |dw| < 1e4 rad/s^2 here).
 TEST(SessionTruth, ContinuousAtEveryPhaseBoundary) {
   for (const Case& c : cases()) {
-    const SessionTruth s(walk(), c.options, c.path);
+    const SessionTruth s = make_session(c);
     for (const SessionPhase& ph : s.phases()) {
       if (ph.t_start_s <= 0.0) continue;
       std::vector<SegmentState> before, after;
@@ -193,12 +316,12 @@ TEST(SessionTruth, UntilPathHoldsTheLastPoseToThePathsEnd) {
   const SessionPhase motion = s.phases()[s.phases().size() - 2];
   EXPECT_EQ(motion.label, "motion");
   EXPECT_NEAR(motion.t_end_s - motion.t_start_s, walk().t_end_s() + o.ramp_s, 1e-12);
-  EXPECT_NEAR(s.clip_time(motion.t_end_s), walk().t_end_s(), 1e-12);
-  EXPECT_NEAR(s.clip_time(s.t_end_s()), walk().t_end_s(), 1e-12);
+  EXPECT_NEAR(s.clip_at(motion.t_end_s).t_s, walk().t_end_s(), 1e-12);
+  EXPECT_NEAR(s.clip_at(s.t_end_s()).t_s, walk().t_end_s(), 1e-12);
   // Monotone clip time that never passes the clip's end.
   double last = 0.0;
   for (int k = 0; k <= 400; ++k) {
-    const double tau = s.clip_time(s.t_end_s() * k / 400.0);
+    const double tau = s.clip_at(s.t_end_s() * k / 400.0).t_s;
     EXPECT_GE(tau, last - 1e-15);
     EXPECT_LE(tau, walk().t_end_s() + 1e-12);
     last = tau;
@@ -227,11 +350,16 @@ TEST(SessionTruth, UntilPathHoldsTheLastPoseToThePathsEnd) {
 // jerk and angular jerk at heel strike make it ~1e-5 relative at h = 1e-5), which falls 100x with h; a wrong
 // derivative would leave a floor that does not fall. Rounding at h = 1e-6: 1e-16 |p| / h ~ 1e-7 (|p| < 1e3 m: the
 // ski slope held to the path's end runs 600 m), so below 1e-7 the ratio test is waived.
+// The grid: 160 points over the session and 8 more in every phase (a chained session has many short phases).
 Mismatch fd_mismatch(const SessionTruth& s, double h) {
   Mismatch worst;
   std::vector<SegmentState> a, b, x, fd;
-  for (int k = 0; k < 160; ++k) {
-    const double t = s.t_end_s() * (k + 0.37) / 160.0;
+  std::vector<double> grid;
+  for (int k = 0; k < 160; ++k) grid.push_back(s.t_end_s() * (k + 0.37) / 160.0);
+  for (const SessionPhase& ph : s.phases()) {
+    for (int k = 0; k < 8; ++k) grid.push_back(ph.t_start_s + (ph.t_end_s - ph.t_start_s) * (k + 0.37) / 8.0);
+  }
+  for (const double t : grid) {
     s.evaluate(t - h, a);
     s.evaluate(t + h, b);
     s.evaluate(t, x);
@@ -249,7 +377,7 @@ Mismatch fd_mismatch(const SessionTruth& s, double h) {
 
 TEST(SessionTruth, DerivativesAreExactInEveryPhase) {
   for (const Case& c : cases()) {
-    const SessionTruth s(walk(), c.options, c.path);
+    const SessionTruth s = make_session(c);
     const Mismatch m1 = fd_mismatch(s, 1e-5), m2 = fd_mismatch(s, 1e-6);
     std::printf("%-22s FD mismatch at h = 1e-5 / 1e-6 s: v %.1e / %.1e, a %.1e / %.1e, w %.1e / %.1e, "
                 "dw %.1e / %.1e\n",
@@ -264,7 +392,7 @@ TEST(SessionTruth, DerivativesAreExactInEveryPhase) {
 
 TEST(SessionTruth, GlobalRateIsTheRotatedBodyRate) {
   for (const Case& c : cases()) {
-    const SessionTruth s(walk(), c.options, c.path);
+    const SessionTruth s = make_session(c);
     std::vector<SegmentState> x;
     for (int k = 0; k < 50; ++k) {
       s.evaluate(s.t_end_s() * (k + 0.5) / 50.0, x);
@@ -277,7 +405,7 @@ TEST(SessionTruth, GlobalRateIsTheRotatedBodyRate) {
 // p_P + R_GP o_C, with the velocity and acceleration of that point (propagate_chain reproduces the states).
 TEST(SessionTruth, JointsStayConnected) {
   for (const Case& c : cases()) {
-    const SessionTruth s(walk(), c.options, c.path);
+    const SessionTruth s = make_session(c);
     std::vector<SegmentState> x, y;
     for (int k = 0; k < 40; ++k) {
       s.evaluate(s.t_end_s() * (k + 0.5) / 40.0, x);
@@ -335,8 +463,7 @@ StrapdownError strapdown(const SessionTruth& s, double rate_hz) {
   return e;
 }
 
-TEST(SessionTruth, StrapdownReproducesTheTruth) {
-  const SessionTruth s(walk(), options("tpose"), load_path_file(default_path_preset("ice_rink_oval")));
+void expect_strapdown_converges(const SessionTruth& s) {
   const StrapdownError e1 = strapdown(s, 1000.0), e2 = strapdown(s, 2000.0);
   std::printf("strapdown over %.2f s at 1000 / 2000 Hz: orientation %.2e / %.2e rad, position %.2e / %.2e m\n",
               s.t_end_s(), e1.q, e2.q, e1.p, e2.p);
@@ -344,6 +471,11 @@ TEST(SessionTruth, StrapdownReproducesTheTruth) {
   EXPECT_LT(e2.q, e1.q / 8);
   EXPECT_LT(e1.p, 1e-4);
   EXPECT_LT(e2.p, e1.p / 8);
+}
+
+TEST(SessionTruth, StrapdownReproducesTheTruth) {
+  expect_strapdown_converges(
+      SessionTruth(walk(), options("tpose"), load_path_file(default_path_preset("ice_rink_oval"))));
 }
 
 TEST(SessionTruth, DeterministicAndReusable) {
@@ -381,6 +513,188 @@ TEST(SessionTruth, PathCarriesTheSession) {
   EXPECT_NEAR(std::remainder(std::atan2(ff.y(), ff.x()) - sf.clip_heading_rad(), 2 * std::numbers::pi), 0.0, 1e-9);
 }
 
+// ---- chained and looped clips ------------------------------------------------------------------------------------
+
+double forward_heading(const Quaterniond& q) {
+  const Vector3d f = q * Vector3d::UnitX();
+  return std::atan2(f.y(), f.x());
+}
+
+TEST(SessionChain, PhasesClipIndicesNamesAndClipTimes) {
+  const SessionTruth s(std::vector<const MotionTruth*>{&walk()}, repeated("tpose", 3));
+  const double T = walk().t_end_s();
+  ASSERT_EQ(s.instances().size(), 3u);
+  ASSERT_EQ(s.phases().size(), 7u);
+  const std::vector<std::string> labels = {"tpose", "transition", "motion", "transition", "motion", "transition",
+                                           "motion"};
+  const std::vector<int> index = {-1, 0, 0, 1, 1, 2, 2};
+  for (std::size_t j = 0; j < 7; ++j) {
+    EXPECT_EQ(s.phases()[j].label, labels[j]) << j;
+    EXPECT_EQ(s.phases()[j].clip_index, index[j]) << j;
+    EXPECT_EQ(s.phases()[j].clip, j == 0 ? "" : walk().source()) << j;
+    if (j > 0) {
+      EXPECT_DOUBLE_EQ(s.phases()[j].t_start_s, s.phases()[j - 1].t_end_s) << j;  // contiguous
+    }
+  }
+  // Every motion but the last lasts T + T_r (start and stop ramps), each transition T_t = 2 s; the last motion
+  // T + T_r / 2 (start ramp only).
+  EXPECT_NEAR(s.phases()[2].t_end_s - s.phases()[2].t_start_s, T + 1.0, 1e-12);
+  EXPECT_NEAR(s.phases()[3].t_end_s - s.phases()[3].t_start_s, 2.0, 1e-12);
+  EXPECT_NEAR(s.t_end_s(), 5.0 + 3 * T + 2 * (1.0 + 2.0) + 0.5, 1e-9);
+  for (int k = 0; k < 3; ++k) {
+    const ClipInstance& c = s.instances()[static_cast<std::size_t>(k)];
+    EXPECT_EQ(c.index, k);
+    EXPECT_EQ(c.source, 0);
+    EXPECT_EQ(c.stop_ramp, k < 2);
+    EXPECT_EQ(s.clip_at(c.t_transition_s + 0.5).index, k);
+    EXPECT_EQ(s.clip_at(c.t_transition_s + 0.5).t_s, 0.0);  // a transition plays no clip time
+    EXPECT_NEAR(s.clip_at(c.t_motion_s + 1.0).t_s, 0.5, 1e-12);  // the start ramp's end: I5(1) T_r
+    // Each clip plays to its end: at rest (the stop ramp) 1e-9 s before the next transition begins (where clip_at
+    // names the next clip); the last one at the session's end.
+    EXPECT_NEAR(s.clip_at(c.stop_ramp ? c.t_motion_end_s - 1e-9 : c.t_motion_end_s).t_s, T, 1e-12);
+    // Monotone clip time within the instance, never past its end.
+    double last = 0.0;
+    for (int i = 0; i < 100; ++i) {
+      const ClipTime ct = s.clip_at(c.t_motion_s + (c.t_motion_end_s - c.t_motion_s) * i / 100.0);
+      EXPECT_EQ(ct.index, k);
+      EXPECT_GE(ct.t_s, last - 1e-15);
+      EXPECT_LE(ct.t_s, T + 1e-12);
+      last = ct.t_s;
+    }
+  }
+  EXPECT_EQ(s.clip_at(4.0).index, 0);
+  EXPECT_EQ(s.clip_at(s.t_end_s()).index, 2);
+  EXPECT_DOUBLE_EQ(s.motion_start_s(), 5.0);
+  // Names given with KinematicSource clips label their phases; the calibration pose has none.
+  const SessionTruth named(std::vector<const KinematicSource*>{&walk(), &sway()}, options("npose"), std::nullopt, {},
+                           {"walk", "sway"});
+  ASSERT_EQ(named.phases().size(), 5u);
+  EXPECT_EQ(named.phases()[2].clip, "walk");
+  EXPECT_EQ(named.phases()[3].clip, "sway");
+  EXPECT_EQ(named.phases()[4].clip, "sway");
+  EXPECT_EQ(named.instances()[1].source, 1);
+}
+
+// Each junction: instance k starts where instance k - 1 ended. At the end of k - 1's stop ramp and at the start of
+// k's motion (both at rest), the root's horizontal position and heading agree (1e-9: rounding of the placement), B
+// keeps its own heights, and the placement is what instances() reports.
+TEST(SessionChain, EachClipStartsWhereThePreviousEnded) {
+  for (const Case& c : chain_cases()) {
+    const SessionTruth s = make_session(c);
+    ASSERT_GE(s.instances().size(), 2u) << c.name;
+    std::vector<SegmentState> a, b, raw;
+    for (std::size_t k = 1; k < s.instances().size(); ++k) {
+      const ClipInstance& prev = s.instances()[k - 1];
+      const ClipInstance& cur = s.instances()[k];
+      s.evaluate_local(prev.t_motion_end_s, a);
+      s.evaluate_local(cur.t_motion_s, b);
+      EXPECT_LT((a[0].p_G - b[0].p_G).head<2>().norm(), 1e-9) << c.name << " junction " << k;
+      EXPECT_NEAR(std::remainder(forward_heading(a[0].q_GB) - forward_heading(b[0].q_GB), 2 * std::numbers::pi), 0.0,
+                  1e-9)
+          << c.name << " junction " << k;
+      EXPECT_LT((cur.start_G - Vector3d(a[0].p_G.x(), a[0].p_G.y(), 0.0)).norm(), 1e-9) << c.name;
+      EXPECT_NEAR(std::remainder(cur.heading_start_rad - prev.heading_end_rad, 2 * std::numbers::pi), 0.0, 1e-9);
+      const KinematicSource& clip = *(c.clips[static_cast<std::size_t>(cur.source)]);
+      clip.evaluate(0.0, raw);
+      EXPECT_NEAR(b[0].p_G.z(), raw[0].p_G.z(), 1e-12) << c.name;  // its own height
+      for (std::size_t i = 0; i < a.size(); ++i) {  // both ends of the transition at rest (the ramps' rounding)
+        EXPECT_LT(a[i].v_G.norm() + a[i].w_B.norm() + b[i].v_G.norm() + b[i].w_B.norm(), 1e-12) << c.name;
+      }
+    }
+    const ClipInstance& second = s.instances()[1];
+    std::printf("%-32s %zu instances, junction 1: yaw %+.3f rad, moved %.3f m\n", c.name.c_str(),
+                s.instances().size(), second.yaw_rad, (second.start_G - second.pivot_G).norm());
+  }
+  // The walk covers ground: its repeat is really moved (to the walk's end, metres from its start).
+  const SessionTruth s(walk(), repeated("npose", 2));
+  EXPECT_GT((s.instances()[1].start_G - s.instances()[1].pivot_G).norm(), 1.0);
+}
+
+// duration_s: clips of the sequence follow one another (after `repeat` passes) until the session lasts at least
+// duration_s; the session ends at a clip's end, and one clip fewer would have been too short.
+TEST(SessionChain, DurationEndsAtTheFirstClipEndPastIt) {
+  for (const double duration : {20.0, 31.0}) {
+    SessionOptions o = options("tpose");
+    o.duration_s = duration;
+    const SessionTruth s(std::vector<const KinematicSource*>{&sway(), &walk()}, o);
+    const std::vector<ClipInstance>& in = s.instances();
+    ASSERT_GE(in.size(), 2u);
+    EXPECT_GE(s.t_end_s(), duration);
+    EXPECT_EQ(s.phases().back().label, "motion");
+    EXPECT_DOUBLE_EQ(s.phases().back().t_end_s, s.t_end_s());
+    const ClipTime end = s.clip_at(s.t_end_s());
+    EXPECT_EQ(end.index, static_cast<int>(in.size()) - 1);
+    EXPECT_NEAR(end.t_s, in.back().t_clip_s, 1e-12);  // at the clip's end
+    const ClipInstance& prev = in[in.size() - 2];
+    EXPECT_LT(prev.t_motion_s + prev.t_clip_s + 0.5 * o.ramp_s, duration);  // ending there would be too short
+    for (std::size_t k = 0; k < in.size(); ++k) EXPECT_EQ(in[k].source, static_cast<int>(k % 2));  // the sequence
+  }
+  // repeat passes come first: a duration shorter than them changes nothing.
+  SessionOptions o = repeated("none", 3);
+  o.duration_s = 1.0;
+  EXPECT_EQ(SessionTruth(walk(), o).instances().size(), 3u);
+  EXPECT_EQ(SessionTruth(walk(), options("none")).instances().size(), 1u);
+  // 30 minutes of chained clips (issue 4's long-session target): a few hundred instances, built quickly.
+  o = options("npose");
+  o.duration_s = 1800.0;
+  const SessionTruth long_session(walk(), o);
+  EXPECT_GE(long_session.t_end_s(), 1800.0);
+  EXPECT_LT(long_session.t_end_s(), 1800.0 + walk().t_end_s() + 3.5);
+  std::printf("30 min: %zu instances, %zu phases, t_end %.2f s\n", long_session.instances().size(),
+              long_session.phases().size(), long_session.t_end_s());
+  std::vector<SegmentState> x;
+  long_session.evaluate(1799.0, x);
+  EXPECT_TRUE(x[0].p_G.allFinite());
+}
+
+// Strapdown of the truth's rates and accelerations reproduces it over a 3-repeat session on walk_square (carry
+// replace_horizontal: the drift of every instance, placed, is replaced by the path), through every junction.
+TEST(SessionChain, StrapdownReproducesAThreeRepeatSession) {
+  expect_strapdown_converges(
+      SessionTruth(walk(), repeated("tpose", 3), load_path_file(default_path_preset("walk_square"))));
+}
+
+// Two real clips of one subject (CMU 02_01 walk and 02_03 run/jog, built with the same body dimensions): they chain
+// (the phase checks above run on them too).
+TEST(SessionChain, TwoCmuClips) {
+  if (!runjog()) GTEST_SKIP() << "../shared/data/mocap is absent: the two-CMU-clip chain is not tested";
+  const SessionTruth s({walk_fixed(), runjog()}, options("tpose"));  // a braced list of MotionTruth pointers
+  ASSERT_EQ(s.instances().size(), 2u);
+  EXPECT_EQ(s.phases().back().clip, runjog()->source());
+  EXPECT_EQ(s.phases()[2].clip, walk_fixed()->source());
+  EXPECT_NEAR(s.t_end_s(), 5.0 + walk_fixed()->t_end_s() + 1.0 + 2.0 + runjog()->t_end_s() + 0.5, 1e-9);
+}
+
+TEST(SessionChain, RejectsWhatCannotChain) {
+  EXPECT_THROW(SessionTruth(std::vector<const KinematicSource*>{}, options("npose")), std::invalid_argument);
+  EXPECT_THROW(SessionTruth(std::vector<const KinematicSource*>{&walk(), nullptr}, options("npose")),
+               std::invalid_argument);
+  EXPECT_THROW(SessionTruth(std::vector<const KinematicSource*>{&walk()}, options("npose"), std::nullopt, {},
+                            {"a", "b"}),
+               std::invalid_argument);  // one name per clip
+  // Another body size: the joints would jump at the junction.
+  model::BodyDimensions small;
+  small.height = 1.5;
+  const model::SkeletonModel other = model::SkeletonModel::load(model::default_model_path("human23"), small);
+  const Sway other_sway(other, 3.0, 0.5);
+  try {
+    SessionTruth(std::vector<const KinematicSource*>{&walk(), &other_sway}, options("npose"));
+    ADD_FAILURE() << "no error for clips of different models";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("another model"), std::string::npos) << e.what();
+  }
+  // A chained clip must be able to slow to rest; alone it may be shorter than the ramp.
+  const Sway brief(walk().model(), 0.8, 0.5);
+  EXPECT_THROW(SessionTruth(brief, repeated("npose", 2)), std::invalid_argument);
+  EXPECT_NO_THROW(SessionTruth(brief, options("npose")));
+  SessionOptions bad = options("npose");
+  bad.repeat = 0;
+  EXPECT_THROW(SessionTruth(walk(), bad), std::invalid_argument);
+  bad = options("npose");
+  bad.duration_s = -1.0;
+  EXPECT_THROW(SessionTruth(walk(), bad), std::invalid_argument);
+}
+
 // ---- options ---------------------------------------------------------------------------------------------------------
 
 std::string options_error(const std::string& text) {
@@ -410,6 +724,28 @@ TEST(SessionOptionsYaml, ErrorsNameFileLineAndKey) {
   SessionOptions bad;
   bad.ramp_s = 0.0;
   EXPECT_THROW(SessionTruth(walk(), bad), std::invalid_argument);
+}
+
+TEST(SessionOptionsYaml, ChainingErrorsNameTheKey) {
+  std::string e = options_error("session:\n  repeat: 0\n");
+  EXPECT_NE(e.find("scene.yaml:2:"), std::string::npos) << e;
+  EXPECT_NE(e.find("repeat"), std::string::npos) << e;
+  e = options_error("session:\n  repeat: 1.5\n");
+  EXPECT_NE(e.find("scene.yaml:2:"), std::string::npos) << e;
+  EXPECT_NE(e.find("repeat"), std::string::npos) << e;
+  e = options_error("session:\n  calibration_pose: none\n  duration_s: -10\n");
+  EXPECT_NE(e.find("scene.yaml:3:"), std::string::npos) << e;
+  EXPECT_NE(e.find("duration_s"), std::string::npos) << e;
+  e = options_error("session:\n  calibration_pose: none\n  ramp_s: 0\n  repeat: 2\n");
+  EXPECT_NE(e.find("scene.yaml:3:"), std::string::npos) << e;  // at ramp_s: chaining needs the ramps
+  EXPECT_NE(e.find("ramp_s"), std::string::npos) << e;
+  EXPECT_EQ(options_error("session:\n  repeat: 4\n  duration_s: 1800\n"), "(no error)");
+  SessionOptions o;
+  o.repeat = 0;
+  EXPECT_EQ(validate(o).rfind("repeat:", 0), 0u) << validate(o);
+  o = SessionOptions{};
+  o.duration_s = -1.0;
+  EXPECT_EQ(validate(o).rfind("duration_s:", 0), 0u) << validate(o);
 }
 
 }  // namespace
