@@ -1,0 +1,328 @@
+#include "engine/body/body_filter.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "engine/math/so3.h"
+
+namespace kt::body {
+
+using Eigen::Matrix3d;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+using Mat12 = Eigen::Matrix<double, 12, 12>;
+
+const config::Schema<BodyFilterParams>& body_filter_schema() {
+  using P = BodyFilterParams;
+  static const auto s =
+      config::Schema<P>("full-body fusion filter")
+          .add("gyr_noise_density", &P::gyr_noise_density, "rad/s/sqrt(Hz)", "gyroscope white noise", {0.0, 1.0})
+          .add("acc_noise_density", &P::acc_noise_density, "m/s^2/sqrt(Hz)",
+               "accelerometer white noise, soft tissue and model error", {0.0, 10.0})
+          .add("gyr_bias_random_walk", &P::gyr_bias_random_walk, "rad/s/sqrt(s)", "gyroscope bias random walk",
+               {0.0, 1.0})
+          .add("correction_rate_hz", &P::correction_rate_hz, "Hz", "joint, contact and heading corrections",
+               {1.0, 2000.0})
+          .add("laxity_scale", &P::laxity_scale, "1", "multiplies every joint's position_sigma", {0.01, 100.0})
+          .add("covariance", &P::covariance, "per_sensor: block-diagonal by sensor (fast); dense: full (reference)",
+               {"per_sensor", "dense"})
+          .add("init_orientation_sigma", &P::init_orientation_sigma, "rad", "initial orientation uncertainty",
+               {1e-6, 3.2})
+          .add("init_position_sigma", &P::init_position_sigma, "m", "initial position uncertainty", {1e-6, 100.0})
+          .add("init_velocity_sigma", &P::init_velocity_sigma, "m/s", "initial velocity uncertainty", {1e-6, 100.0})
+          .add("init_gyr_bias_sigma", &P::init_gyr_bias_sigma, "rad/s", "initial gyroscope bias uncertainty",
+               {1e-9, 1.0})
+          .add("contact_velocity_sigma", &P::contact_velocity_sigma, "m/s", "zero velocity of a contact landmark",
+               {1e-4, 10.0})
+          .add("contact_position_sigma", &P::contact_position_sigma, "m", "horizontal pin at the touch-down point",
+               {1e-4, 10.0})
+          .add("contact_height_sigma", &P::contact_height_sigma, "m", "height of the contact surface", {1e-4, 10.0})
+          .add("use_magnetometer", &P::use_magnetometer, "heading from the magnetometers")
+          .add("heading_sigma", &P::heading_sigma, "rad", "heading noise per sensor and correction", {1e-4, 3.2})
+          .add("mag_norm_tolerance", &P::mag_norm_tolerance, "1",
+               "relative field magnitude deviation beyond which a sample is disturbed", {0.0, 10.0})
+          .add("mag_dip_tolerance", &P::mag_dip_tolerance, "rad", "dip deviation beyond which a sample is disturbed",
+               {0.0, 3.2})
+          .add("heading_gate_probability", &P::heading_gate_probability, "1", "chi^2 gate of the heading update",
+               {0.0, 0.999999})
+          .add("gravity_mps2", &P::gravity_mps2, "m/s^2", "gravity magnitude", {9.7, 9.9});
+  return s;
+}
+
+std::string validate(const BodyFilterParams& p) { return body_filter_schema().validate(p); }
+
+namespace {
+
+eskf::State make_state(int sensors, const BodyFilterParams& p, std::vector<SensorBlocks>& blocks) {
+  eskf::State s;
+  blocks.clear();
+  for (int i = 0; i < sensors; ++i) {
+    SensorBlocks b;
+    const std::string n = std::to_string(i);
+    b.q = s.add_so3("q_GS" + n, Quaterniond::Identity(), p.init_orientation_sigma);
+    b.p = s.add_vector<3>("p" + n, Vector3d::Zero(), p.init_position_sigma);
+    b.v = s.add_vector<3>("v" + n, Vector3d::Zero(), p.init_velocity_sigma);
+    b.bg = s.add_vector<3>("b_g" + n, Vector3d::Zero(), p.init_gyr_bias_sigma);
+    blocks.push_back(b);
+  }
+  return s;
+}
+
+double dip_of(const Vector3d& m_G) { return std::atan2(-m_G.z(), m_G.head<2>().norm()); }
+
+}  // namespace
+
+BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params, double rate_hz)
+    : layout_(&layout),
+      params_(params),
+      dt_(1.0 / rate_hz),
+      frames_per_correction_(1),
+      filter_(make_state(layout.sensor_count(), params, blocks_)),
+      g_G_(0.0, 0.0, -params.gravity_mps2) {
+  if (const std::string problem = validate(params_); !problem.empty()) {
+    throw std::invalid_argument("BodyFilter: body." + problem);
+  }
+  if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) {
+    throw std::invalid_argument(fmt::format("BodyFilter: frame rate {} Hz must be positive", rate_hz));
+  }
+  frames_per_correction_ = std::max(1, static_cast<int>(std::lround(rate_hz / params_.correction_rate_hz)));
+  const int n = layout.sensor_count();
+  acc_.assign(static_cast<std::size_t>(n), Accumulator{});
+  estimates_.assign(static_cast<std::size_t>(n), SensorEstimate{});
+  last_.assign(static_cast<std::size_t>(n), FrameSample{});
+  if (params_.covariance == "per_sensor") {
+    std::vector<eskf::Filter::CovarianceGroup> groups;
+    for (int i = 0; i < n; ++i) groups.push_back({12 * i, 12});
+    filter_.set_covariance_groups(std::move(groups));
+  }
+  ch_link_ = filter_.add_channel("joint_link", 3, 0.0);
+  ch_contact_v_ = filter_.add_channel("contact_velocity", 3, 0.0);
+  ch_contact_p_ = filter_.add_channel("contact_position", 3, 0.0);
+  ch_contact_h_ = filter_.add_channel("contact_height", 1, 0.0);
+  ch_heading_ = filter_.add_channel("heading", 1, params_.heading_gate_probability);
+  const model::SkeletonModel& m = layout.model();
+  lever_cache_.assign(static_cast<std::size_t>(m.landmark_count()), {-1, Vector3d::Zero()});
+  for (int l = 0; l < m.landmark_count(); ++l) {
+    int sensor = -1;
+    Vector3d l_S;
+    if (landmark_lever_arm(layout, model::LandmarkIndex(l), sensor, l_S)) {
+      lever_cache_[static_cast<std::size_t>(l)] = {sensor, l_S};
+    }
+  }
+}
+
+void BodyFilter::initialise(std::span<const Quaterniond> q_GS, std::span<const Vector3d> p_G,
+                            const std::optional<MagReference>& mag, std::span<const Vector3d> gyr_bias) {
+  const int n = sensor_count();
+  if (static_cast<int>(q_GS.size()) != n || static_cast<int>(p_G.size()) != n) {
+    throw std::invalid_argument(fmt::format("BodyFilter::initialise: {} orientations and {} positions for {} sensors",
+                                            q_GS.size(), p_G.size(), n));
+  }
+  eskf::State& s = filter_.state();
+  for (int i = 0; i < n; ++i) {
+    const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+    s.set_quat(b.q, q_GS[static_cast<std::size_t>(i)].normalized());
+    s.vec(b.p) = p_G[static_cast<std::size_t>(i)];
+    s.vec(b.v).setZero();
+    s.vec(b.bg) = gyr_bias.size() == static_cast<std::size_t>(n) ? gyr_bias[static_cast<std::size_t>(i)] : Vector3d::Zero();
+  }
+  mag_ = mag;
+  for (Accumulator& a : acc_) a = Accumulator{};
+  frame_in_interval_ = 0;
+  initialised_ = true;
+  refresh_estimates();
+}
+
+void BodyFilter::propagate(int i, const FrameSample& sample) {
+  eskf::State& s = filter_.state();
+  const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+  const double dt = dt_;
+  const Quaterniond q = s.quat(b.q);
+  const Matrix3d R = q.toRotationMatrix();
+  const Vector3d w = sample.w_S - Vector3d(s.vec(b.bg));
+  const Vector3d a = R * sample.f_S + g_G_;
+  const Vector3d wdt = w * dt;
+  s.set_quat(b.q, (q * math::exp_quat(wdt)).normalized());
+  s.vec(b.p) += Vector3d(s.vec(b.v)) * dt + 0.5 * a * dt * dt;
+  s.vec(b.v) += a * dt;
+  // Error transition of this step (blocks: theta 0, p 3, v 6, b_g 9).
+  Mat12 F = Mat12::Identity();
+  const Matrix3d Rf = R * math::skew(sample.f_S);
+  F.block<3, 3>(0, 0) = math::exp_mat(wdt).transpose();
+  F.block<3, 3>(0, 9) = -math::right_jacobian(wdt) * dt;
+  F.block<3, 3>(3, 0) = -0.5 * Rf * dt * dt;
+  F.block<3, 3>(3, 6) = Matrix3d::Identity() * dt;
+  F.block<3, 3>(6, 0) = -Rf * dt;
+  Mat12 Qk = Mat12::Zero();
+  const double sg2 = params_.gyr_noise_density * params_.gyr_noise_density;
+  const double sa2 = params_.acc_noise_density * params_.acc_noise_density;
+  const double sb2 = params_.gyr_bias_random_walk * params_.gyr_bias_random_walk;
+  Qk.block<3, 3>(0, 0) = sg2 * dt * Matrix3d::Identity();
+  Qk.block<3, 3>(3, 3) = sa2 * dt * dt * dt / 3.0 * Matrix3d::Identity();
+  Qk.block<3, 3>(3, 6) = sa2 * dt * dt / 2.0 * Matrix3d::Identity();
+  Qk.block<3, 3>(6, 3) = Qk.block<3, 3>(3, 6);
+  Qk.block<3, 3>(6, 6) = sa2 * dt * Matrix3d::Identity();
+  Qk.block<3, 3>(9, 9) = sb2 * dt * Matrix3d::Identity();
+  Accumulator& acc = acc_[static_cast<std::size_t>(i)];
+  acc.Phi = (F * acc.Phi).eval();
+  acc.Q = (F * acc.Q * F.transpose() + Qk).eval();
+}
+
+void BodyFilter::step(std::span<const FrameSample> samples, std::span<const ContactConstraint> contacts) {
+  if (!initialised_) throw std::logic_error("BodyFilter::step before initialise");
+  const int n = sensor_count();
+  if (static_cast<int>(samples.size()) != n) {
+    throw std::invalid_argument(fmt::format("BodyFilter::step: {} samples for {} sensors", samples.size(), n));
+  }
+  for (int i = 0; i < n; ++i) {
+    const FrameSample& in = samples[static_cast<std::size_t>(i)];
+    SensorEstimate& e = estimates_[static_cast<std::size_t>(i)];
+    const bool usable = in.valid && in.w_S.allFinite() && in.f_S.allFinite();
+    if (usable) {
+      last_[static_cast<std::size_t>(i)] = in;
+    } else {
+      ++e.dropped;
+      ++counters_.dropped_samples;
+    }
+    e.valid = usable;
+    FrameSample held = last_[static_cast<std::size_t>(i)];
+    if (!usable) held.m_S.setConstant(std::numeric_limits<double>::quiet_NaN());  // no heading from a held sample
+    if (!usable && !held.valid) {  // nothing yet: assume rest
+      held.w_S.setZero();
+      held.f_S = filter_.state().quat(blocks_[static_cast<std::size_t>(i)].q).conjugate() * (-g_G_);
+    }
+    propagate(i, held);
+  }
+  ++counters_.frames;
+  if (++frame_in_interval_ >= frames_per_correction_) {
+    correct(contacts);
+    frame_in_interval_ = 0;
+  }
+  refresh_estimates();
+}
+
+void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
+  ++counters_.corrections;
+  const int n = sensor_count();
+  // Prediction of the covariance over the interval.
+  transition_.clear();
+  for (int i = 0; i < n; ++i) {
+    const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+    const Accumulator& a = acc_[static_cast<std::size_t>(i)];
+    const auto put = [&](auto row, int r, auto col, int c) {
+      const Matrix3d block = a.Phi.block<3, 3>(3 * r, 3 * c);
+      if (r == c || !block.isZero(0.0)) transition_.set(row, col, block);
+      if (r <= c) {
+        const Matrix3d qb = a.Q.block<3, 3>(3 * r, 3 * c);
+        if (!qb.isZero(0.0)) transition_.add_noise(row, col, qb);
+      }
+    };
+    const auto row = [&](auto rb, int r) {
+      put(rb, r, b.q, 0);
+      put(rb, r, b.p, 1);
+      put(rb, r, b.v, 2);
+      put(rb, r, b.bg, 3);
+    };
+    row(b.q, 0);
+    row(b.p, 1);
+    row(b.v, 2);
+    row(b.bg, 3);
+  }
+  filter_.predict(transition_);
+  for (Accumulator& a : acc_) a = Accumulator{};
+
+  // Joint links.
+  const model::SkeletonModel& m = layout_->model();
+  for (const SensorLink& link : layout_->links()) {
+    double var = 0.0;
+    for (const model::JointIndex j : link.joints) {
+      const double s = m.joint(j).position_sigma * params_.laxity_scale;
+      var += s * s;
+    }
+    const eskf::Measurement<3> meas = link_measurement(*layout_, link, filter_.state(), blocks_, std::sqrt(var));
+    if (filter_.update(ch_link_, meas).accepted()) ++counters_.link_updates;
+    else ++counters_.link_rejected;
+  }
+
+  // Contacts.
+  for (const ContactConstraint& c : contacts) {
+    if (!c.landmark.valid() || c.landmark.slot() >= lever_cache_.size()) continue;
+    const auto& [sensor, l_S] = lever_cache_[c.landmark.slot()];
+    if (sensor < 0) continue;
+    const SensorBlocks& b = blocks_[static_cast<std::size_t>(sensor)];
+    const Vector3d gyro = last_[static_cast<std::size_t>(sensor)].w_S;
+    bool ok = filter_.update(ch_contact_v_, contact_velocity_measurement(filter_.state(), b, gyro, l_S,
+                                                                         params_.contact_velocity_sigma))
+                  .accepted();
+    if (c.pin_position) {
+      ok &= filter_.update(ch_contact_p_, contact_position_measurement(filter_.state(), b, l_S, c.p_G,
+                                                                       params_.contact_position_sigma,
+                                                                       params_.contact_height_sigma))
+                .accepted();
+    } else {
+      ok &= filter_.update(ch_contact_h_, contact_height_measurement(filter_.state(), b, l_S, c.p_G.z(),
+                                                                     params_.contact_height_sigma))
+                .accepted();
+    }
+    if (ok) ++counters_.contact_updates;
+    else ++counters_.contact_rejected;
+  }
+
+  // Heading.
+  if (!params_.use_magnetometer) return;
+  if (!mag_) {  // no calibration reference: the first field every sensor agrees on
+    Vector3d sum = Vector3d::Zero();
+    std::vector<double> norms;
+    for (int i = 0; i < n; ++i) {
+      const FrameSample& s = last_[static_cast<std::size_t>(i)];
+      if (!s.valid || !s.m_S.allFinite() || s.m_S.norm() <= 0.0) continue;
+      sum += filter_.state().quat(blocks_[static_cast<std::size_t>(i)].q) * s.m_S.normalized();
+      norms.push_back(s.m_S.norm());
+    }
+    if (norms.empty()) return;
+    std::nth_element(norms.begin(), norms.begin() + static_cast<std::ptrdiff_t>(norms.size() / 2), norms.end());
+    mag_ = MagReference{sum.normalized(), norms[norms.size() / 2]};
+    return;
+  }
+  const double beta_ref = std::atan2(mag_->m_G.y(), mag_->m_G.x());
+  const double dip_ref = dip_of(mag_->m_G);
+  const double horizontal = std::max(0.1, mag_->m_G.head<2>().norm());
+  for (int i = 0; i < n; ++i) {
+    const FrameSample& s = last_[static_cast<std::size_t>(i)];
+    SensorEstimate& e = estimates_[static_cast<std::size_t>(i)];
+    if (!e.valid || !s.m_S.allFinite()) continue;
+    const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+    const Vector3d m_G = filter_.state().quat(b.q) * s.m_S;
+    const double norm_dev = std::abs(m_G.norm() / mag_->magnitude - 1.0);
+    const double dip_dev = std::abs(dip_of(m_G) - dip_ref);
+    e.mag_disturbed = norm_dev > params_.mag_norm_tolerance || dip_dev > params_.mag_dip_tolerance;
+    if (e.mag_disturbed) {
+      ++counters_.heading_disturbed;
+      continue;
+    }
+    const eskf::UpdateResult r =
+        filter_.update(ch_heading_, heading_measurement(filter_.state(), b, s.m_S, beta_ref, params_.heading_sigma / horizontal));
+    if (r.accepted()) ++counters_.heading_updates;
+    else ++counters_.heading_gated;
+  }
+}
+
+void BodyFilter::refresh_estimates() {
+  const eskf::State& s = filter_.state();
+  for (int i = 0; i < sensor_count(); ++i) {
+    const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+    SensorEstimate& e = estimates_[static_cast<std::size_t>(i)];
+    e.q_GS = s.quat(b.q);
+    e.p_G = s.vec(b.p);
+    e.v_G = s.vec(b.v);
+    e.gyr_bias = s.vec(b.bg);
+    const FrameSample& last = last_[static_cast<std::size_t>(i)];
+    e.w_S = last.valid ? Vector3d(last.w_S - e.gyr_bias) : Vector3d::Zero();
+    e.a_G = last.valid ? Vector3d(e.q_GS * last.f_S + g_G_) : Vector3d::Zero();
+  }
+}
+
+}  // namespace kt::body

@@ -1,0 +1,159 @@
+#pragma once
+// The full-body fusion filter (MVN paper sections II-B to II-F), on the generic ESKF core.
+//
+// State, per sensor s (suit order): q_GS (SO(3)), p_s (m, the sensor point in G = NWU), v_s (m/s), b_g,s (rad/s).
+// Prediction (eqs. 2-4): strapdown inertial navigation of every sensor at every frame,
+//   q <- q Exp((w - b_g) dt),  a = R_GS f + g_G,  p <- p + v dt + a dt^2 / 2,  v <- v + a dt,
+// with the per-sensor error transition accumulated over the frames between two corrections (right error):
+//   F_qq = Exp(-w dt), F_qb = -J_r(w dt) dt, F_vq = -R [f]x dt, F_pq = -R [f]x dt^2 / 2, F_pv = I dt,
+// and the white-noise covariance of the gyroscope (angle random walk), the accelerometer (velocity random walk, which
+// also stands for soft-tissue motion and model error) and the bias random walk.
+// Corrections (at correction_rate_hz):
+//   joint links (eqs. 6-8): every BodyLayout link, noise the summed laxities of its joints (model position_sigma
+//     times laxity_scale): this is what connects 17 independent inertial navigators into one body, and what makes
+//     their inclination and heading observable from accelerations;
+//   contacts: for each landmark the caller reports in contact, the landmark's velocity is zero and it stays at its
+//     touch-down point (position pin), or at a height only;
+//   heading (magnetometer, optional): the horizontal field direction of each sensor whose field agrees with the
+//     calibration's reference in magnitude and dip (else the sample is flagged disturbed and not used), chi^2-gated.
+// Covariance: `dense` keeps every cross-sensor covariance (the reference), `per_sensor` keeps it block-diagonal by
+// sensor (eskf::Filter::set_covariance_groups): exact per update, O(sensors) per frame instead of O(sensors^2).
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "config/config.h"
+#include "engine/body/body_layout.h"
+#include "engine/body/body_measurements.h"
+#include "engine/core/eskf.h"
+#include "engine/time/timestamp.h"
+
+namespace kt::body {
+
+struct BodyFilterParams {
+  double gyr_noise_density = 0.002;     // rad/s/sqrt(Hz): gyroscope white noise (MTx/MTw ~ 0.0009, margin for timing)
+  double acc_noise_density = 0.05;      // m/s^2/sqrt(Hz): accelerometer white noise plus soft tissue and model error
+  double gyr_bias_random_walk = 2e-4;   // rad/s/sqrt(s)
+  double correction_rate_hz = 60.0;     // Hz, joint, contact and heading corrections (<= the frame rate)
+  double laxity_scale = 1.0;            // multiplies each joint's position_sigma (model YAML)
+  std::string covariance = "per_sensor";  // per_sensor | dense
+  // Initial uncertainty (after calibration).
+  double init_orientation_sigma = 0.03;  // rad
+  double init_position_sigma = 0.02;     // m
+  double init_velocity_sigma = 0.05;     // m/s
+  double init_gyr_bias_sigma = 0.005;    // rad/s
+  // Contacts.
+  double contact_velocity_sigma = 0.03;  // m/s, zero velocity of a landmark in contact
+  double contact_position_sigma = 0.01;  // m, horizontal pin at the touch-down point
+  double contact_height_sigma = 0.005;   // m, the contact surface height
+  // Magnetometer.
+  bool use_magnetometer = true;
+  double heading_sigma = 0.05;            // rad, per sensor and correction
+  double mag_norm_tolerance = 0.08;       // relative deviation of |m| from the reference: disturbed beyond
+  double mag_dip_tolerance = 0.07;        // rad, deviation of the dip angle: disturbed beyond
+  double heading_gate_probability = 0.999;  // chi^2 gate of the heading update
+  double gravity_mps2 = 9.81;
+};
+const config::Schema<BodyFilterParams>& body_filter_schema();
+std::string validate(const BodyFilterParams& p);
+
+// One sensor's sample in a frame.
+struct FrameSample {
+  bool valid = false;  // false: the sensor delivered nothing for this frame (dropout): it is propagated blind
+  Eigen::Vector3d w_S = Eigen::Vector3d::Zero();  // rad/s
+  Eigen::Vector3d f_S = Eigen::Vector3d::Zero();  // m/s^2
+  Eigen::Vector3d m_S = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());  // any unit; NaN: none
+};
+
+// A contact the caller (the contact detector) asserts for this frame.
+struct ContactConstraint {
+  model::LandmarkIndex landmark;
+  bool pin_position = true;  // false: the height only
+  Eigen::Vector3d p_G = Eigen::Vector3d::Zero();  // the touch-down point (pin) or any point at the surface height
+};
+
+// The magnetic reference from the calibration: the field in G, normalised, and its magnitude in the sensors' unit.
+struct MagReference {
+  Eigen::Vector3d m_G = Eigen::Vector3d::UnitX();  // unit vector (north and down components)
+  double magnitude = 1.0;                          // the sensors' unit
+};
+
+struct SensorEstimate {
+  Eigen::Quaterniond q_GS = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d p_G = Eigen::Vector3d::Zero();
+  Eigen::Vector3d v_G = Eigen::Vector3d::Zero();
+  Eigen::Vector3d w_S = Eigen::Vector3d::Zero();  // rad/s, bias-corrected rate of this frame
+  Eigen::Vector3d a_G = Eigen::Vector3d::Zero();  // m/s^2, kinematic acceleration of the sensor point (R f + g)
+  Eigen::Vector3d gyr_bias = Eigen::Vector3d::Zero();
+  bool valid = true;           // this frame's sample was present
+  bool mag_disturbed = false;  // the last magnetometer sample was judged disturbed
+  std::uint64_t dropped = 0;   // frames without a sample so far
+};
+
+struct BodyFilterCounters {
+  std::uint64_t frames = 0, corrections = 0;
+  std::uint64_t link_updates = 0, link_rejected = 0;
+  std::uint64_t contact_updates = 0, contact_rejected = 0;
+  std::uint64_t heading_updates = 0, heading_gated = 0, heading_disturbed = 0;
+  std::uint64_t dropped_samples = 0;
+};
+
+class BodyFilter {
+ public:
+  // `layout` must outlive the filter. rate_hz: the frame rate. std::invalid_argument for invalid parameters.
+  BodyFilter(const BodyLayout& layout, const BodyFilterParams& params, double rate_hz);
+
+  // The state at the first frame: every sensor's orientation and position (e.g. the calibration pose), at rest.
+  // gyr_bias: the calibration's estimates (empty: zero).
+  void initialise(std::span<const Eigen::Quaterniond> q_GS, std::span<const Eigen::Vector3d> p_G,
+                  const std::optional<MagReference>& mag = std::nullopt,
+                  std::span<const Eigen::Vector3d> gyr_bias = {});
+  bool initialised() const { return initialised_; }
+
+  // One frame: one sample per sensor (suit order) and the contacts asserted for it. Prediction always; the
+  // corrections every correction interval (contacts are kept until then: the latest set is applied).
+  void step(std::span<const FrameSample> samples, std::span<const ContactConstraint> contacts);
+
+  int sensor_count() const { return layout_->sensor_count(); }
+  const SensorEstimate& sensor(int i) const { return estimates_.at(static_cast<std::size_t>(i)); }
+  const std::vector<SensorEstimate>& sensors() const { return estimates_; }
+  const BodyLayout& layout() const { return *layout_; }
+  const BodyFilterParams& params() const { return params_; }
+  const BodyFilterCounters& counters() const { return counters_; }
+  const eskf::Filter& filter() const { return filter_; }
+  double frame_dt() const { return dt_; }
+
+ private:
+  struct Accumulator {
+    Eigen::Matrix<double, 12, 12> Phi = Eigen::Matrix<double, 12, 12>::Identity();
+    Eigen::Matrix<double, 12, 12> Q = Eigen::Matrix<double, 12, 12>::Zero();
+  };
+  void propagate(int i, const FrameSample& s);
+  void correct(std::span<const ContactConstraint> contacts);
+  void refresh_estimates();
+
+  const BodyLayout* layout_;
+  BodyFilterParams params_;
+  double dt_;
+  int frames_per_correction_;
+  eskf::Filter filter_;
+  std::vector<SensorBlocks> blocks_;
+  std::vector<Accumulator> acc_;
+  std::vector<SensorEstimate> estimates_;
+  std::vector<FrameSample> last_;  // the last valid sample per sensor (a dropout repeats it)
+  std::optional<MagReference> mag_;
+  eskf::ChannelId ch_link_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_;
+  std::vector<std::pair<int, Eigen::Vector3d>> lever_cache_;  // per landmark: sensor and l_S (sensor -1: none)
+  eskf::Transition transition_;
+  BodyFilterCounters counters_;
+  Eigen::Vector3d g_G_;
+  int frame_in_interval_ = 0;
+  bool initialised_ = false;
+};
+
+}  // namespace kt::body
