@@ -1,5 +1,8 @@
 #include "sim/motion_truth.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -266,18 +269,72 @@ MotionTruth MotionTruth::from_clip(const io::BvhClip& clip, const SkeletonMappin
 
   // ---- continuous time ----
   t.grid_ = SplineGrid(0.0, clip.frame_time_s, n);
-  t.root_ = PositionSpline(t.grid_, t.root_samples_);
-  t.rotation_.reserve(n_seg);
+  try {
+    t.build_curves(mapping.motion_start_frame);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("{}: {}", clip.source, e.what()));
+  }
+
+  // ---- the floor ----
+  c.floor_from = mapping.floor_from;
+  if (mapping.floor_from == FloorFrom::kStancePlane) {
+    // Stance points: the slow floor landmarks at (or near) each sample's lowest, on the filtered samples.
+    const StancePlaneOptions& so = options.stance_plane;
+    std::vector<std::vector<Vector3d>> lp;
+    std::vector<std::vector<double>> ls;
+    t.floor_landmarks_at_samples(lp, ls);
+    std::vector<Vector3d> stance;
+    for (std::size_t k = 0; k < lp.size(); ++k) {
+      double low = std::numeric_limits<double>::infinity();
+      for (const Vector3d& p : lp[k]) low = std::min(low, p.z());
+      for (std::size_t l = 0; l < lp[k].size(); ++l) {
+        if (ls[k][l] < so.speed_threshold_mps && lp[k][l].z() <= low + so.height_band_m) stance.push_back(lp[k][l]);
+      }
+    }
+    c.floor_fit = fit_stance_plane(stance, so);
+    const StancePlaneFit& fit = c.floor_fit;
+    if (fit.accepted) {
+      // One rotation about a horizontal axis through the pivot takes the plane's normal to z; then the plane (at
+      // the pivot's height) is shifted to z = 0.
+      const Vector3d normal = Vector3d(-fit.a, -fit.b, 1.0).normalized();
+      c.q_GU = Quaterniond::FromTwoVectors(normal, Vector3d::UnitZ()).normalized();
+      c.level_pivot_U = fit.pivot;
+      const Eigen::Matrix3d R = c.q_GU.toRotationMatrix();
+      const Vector3d to_floor(fit.pivot.x(), fit.pivot.y(), 0.0);
+      const auto move = [&](Vector3d& p) { p = R * (p - fit.pivot) + to_floor; };
+      for (Vector3d& p : t.root_samples_) move(p);
+      for (Vector3d& p : c.pose.p_G) move(p);
+      for (Quaterniond& q : c.pose.q_GB) q = (c.q_GU * q).normalized();
+      for (std::vector<Quaterniond>& seg : t.samples_) {
+        for (Quaterniond& q : seg) q = (c.q_GU * q).normalized();  // a left product keeps hemisphere continuity
+      }
+      c.vertical_shift_m -= fit.pivot.z();
+      t.build_curves(mapping.motion_start_frame);  // the same fits (a constant left rotation is an isometry)
+    } else {
+      c.floor_from = FloorFrom::kLowestInMotion;
+      warnings.push_back(fmt::format(
+          "{}: floor_from stance_plane: {} (tilt {:.2f} deg, residual RMS {:.1f} mm, {} of {} stance points over "
+          "{:.2f} m); using lowest_in_motion",
+          clip.source, fit.reason, fit.tilt_rad * 180.0 / std::numbers::pi, 1e3 * fit.residual_rms_m, fit.inliers,
+          fit.points, fit.extent_m));
+    }
+  }
+  if (c.floor_from == FloorFrom::kLowestInMotion) {
+    std::vector<std::vector<Vector3d>> lp;
+    std::vector<std::vector<double>> ls;
+    t.floor_landmarks_at_samples(lp, ls);
+    double low = std::numeric_limits<double>::infinity();
+    for (const std::vector<Vector3d>& frame : lp) {
+      for (const Vector3d& p : frame) low = std::min(low, p.z());
+    }
+    c.vertical_shift_m -= low;
+    for (Vector3d& p : t.root_samples_) p.z() -= low;
+    for (Vector3d& p : c.pose.p_G) p.z() -= low;
+    t.root_ = PositionSpline(t.grid_, t.root_samples_);
+  }
   for (std::size_t i = 0; i < n_seg; ++i) {
     const std::string& name = m.segments()[i].name;
-    try {
-      t.rotation_.emplace_back(t.grid_, t.samples_[i]);
-    } catch (const std::invalid_argument& e) {  // a flip of 180 deg between two frames: name the clip and segment
-      throw std::invalid_argument(fmt::format("{}: segment {} (motion samples from BVH frame {}): {}", clip.source,
-                                              name, mapping.motion_start_frame, e.what()));
-    }
-    const RotationFit& fit = t.rotation_.back().fit();
-    t.fits_.push_back(fit);
+    const RotationFit& fit = t.fits_[i];
     if (fit.max_step_rad > kLargeStepRad) {
       warnings.push_back(fmt::format("{}: segment {} turns {:.1f} deg between frames {} and {}", clip.source, name,
                                      fit.max_step_rad * 180.0 / std::numbers::pi, t.bvh_frame(fit.max_step_index),
@@ -288,30 +345,193 @@ MotionTruth MotionTruth::from_clip(const io::BvhClip& clip, const SkeletonMappin
                                      clip.source, name, fit.max_residual_rad));
     }
   }
-  if (mapping.floor_from == FloorFrom::kLowestInMotion) {
-    // The FK of the samples: the curves pass through them, so evaluating at the sample times gives exactly that.
-    double low = std::numeric_limits<double>::infinity();
-    std::vector<SegmentState> states;
-    model::PoseData pose(m);
-    for (int k = 0; k < n; ++k) {
-      t.evaluate(t.grid_.sample_time_s(k), states);
-      for (std::size_t i = 0; i < n_seg; ++i) {
-        pose.q_GB[i] = states[i].q_GB;
-        pose.p_G[i] = states[i].p_G;
-      }
-      for (const model::LandmarkIndex l : b.model_floor) low = std::min(low, model::landmark_position(m, pose, l).z());
-    }
-    c.vertical_shift_m -= low;
-    for (Vector3d& p : t.root_samples_) p.z() -= low;
-    for (Vector3d& p : c.pose.p_G) p.z() -= low;
-    t.root_ = PositionSpline(t.grid_, t.root_samples_);
-  }
   c.calibration_floor_m = std::numeric_limits<double>::infinity();
   for (const model::LandmarkIndex l : b.model_floor) {
     c.calibration_floor_m = std::min(c.calibration_floor_m, model::landmark_position(m, c.pose, l).z());
   }
   t.warnings_ = std::move(warnings);
   return t;
+}
+
+void MotionTruth::build_curves(int motion_start_frame) {
+  root_ = PositionSpline(grid_, root_samples_);
+  rotation_.clear();
+  fits_.clear();
+  rotation_.reserve(samples_.size());
+  for (std::size_t i = 0; i < samples_.size(); ++i) {
+    try {
+      rotation_.emplace_back(grid_, samples_[i]);
+    } catch (const std::invalid_argument& e) {  // a flip of 180 deg between two frames: name the segment
+      throw std::invalid_argument(fmt::format("segment {} (motion samples from BVH frame {}): {}",
+                                              model_.segments()[i].name, motion_start_frame, e.what()));
+    }
+    fits_.push_back(rotation_.back().fit());
+  }
+}
+
+void MotionTruth::floor_landmarks_at_samples(std::vector<std::vector<Vector3d>>& p,
+                                             std::vector<std::vector<double>>& speed) const {
+  const int n = grid_.sample_count();
+  p.assign(static_cast<std::size_t>(n), std::vector<Vector3d>(floor_.size()));
+  speed.assign(static_cast<std::size_t>(n), std::vector<double>(floor_.size()));
+  std::vector<SegmentState> states;
+  for (int k = 0; k < n; ++k) {
+    evaluate(grid_.sample_time_s(k), states);
+    for (std::size_t l = 0; l < floor_.size(); ++l) {
+      const model::Landmark& lm = model_.landmark(floor_[l]);
+      const PointState ps = point_state(states[lm.segment.slot()], lm.p_B);
+      p[static_cast<std::size_t>(k)][l] = ps.p_G;
+      speed[static_cast<std::size_t>(k)][l] = ps.v_G.norm();
+    }
+  }
+}
+
+StancePlaneFit fit_stance_plane(const std::vector<Vector3d>& points, const StancePlaneOptions& o) {
+  StancePlaneFit f;
+  f.points = static_cast<int>(points.size());
+  if (points.size() < 3) {
+    f.reason = fmt::format("{} stance points (a plane needs 3)", points.size());
+    return f;
+  }
+  std::vector<char> inlier(points.size(), 1);
+  std::vector<double> r(points.size());
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+  double rms = 0.0;
+  int count = 0;
+  for (int it = 0; it < std::max(o.max_iterations, 1); ++it) {
+    // The inliers' horizontal principal axes: a strip narrower than min_width_m (a walk along a line) does not
+    // determine the slope across it (the left-right difference of the feet is the skeleton's, not the floor's), so
+    // the plane is then z = s u + c along the major axis u, level across it.
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    count = 0;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (inlier[i]) {
+        mean += points[i].head<2>();
+        ++count;
+      }
+    }
+    if (count < 3) break;
+    mean /= count;
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (inlier[i]) cov += (points[i].head<2>() - mean) * (points[i].head<2>() - mean).transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> axes(cov);
+    const Eigen::Vector2d minor = axes.eigenvectors().col(0), major = axes.eigenvectors().col(1);
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (!inlier[i]) continue;
+      const double v = minor.dot(points[i].head<2>() - mean);
+      lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    }
+    f.line = hi - lo < o.min_width_m;
+    // Least squares on the inliers, in coordinates about the centroid: [u v 1] (s_u s_v c)' = z (v dropped for a
+    // strip), normal equations.
+    normal.setZero();
+    Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (!inlier[i]) continue;
+      const Eigen::Vector2d d = points[i].head<2>() - mean;
+      const Eigen::Vector3d row(major.dot(d), f.line ? 0.0 : minor.dot(d), 1.0);
+      normal += row * row.transpose();
+      rhs += row * points[i].z();
+    }
+    if (f.line) normal(1, 1) = 1.0;  // s_v = 0
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(normal);
+    if (ldlt.info() != Eigen::Success || !(normal(0, 0) > 1e-9 * count)) {
+      f.reason = "the stance points do not span a plane (no horizontal spread)";
+      f.inliers = count;
+      return f;
+    }
+    const Eigen::Vector3d s = ldlt.solve(rhs);
+    // Back to z = a x + b y + c.
+    const Eigen::Vector2d slope = s[0] * major + s[1] * minor;
+    x = Eigen::Vector3d(slope.x(), slope.y(), s[2] - slope.dot(mean));
+    double ss = 0.0;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      r[i] = points[i].z() - (x[0] * points[i].x() + x[1] * points[i].y() + x[2]);
+      if (inlier[i]) ss += r[i] * r[i];
+    }
+    rms = std::sqrt(ss / count);
+    // The slopes' standard error, from rms^2 (A'A)^-1 (its slope block; the points are correlated in time, so
+    // this is a lower bound).
+    const Eigen::Matrix3d inv = normal.inverse();
+    const int dof = count - (f.line ? 2 : 3);
+    f.tilt_sigma_rad = dof > 0 ? rms * std::sqrt(count / static_cast<double>(dof)) *
+                                     std::sqrt(std::max(f.line ? inv(0, 0) : std::max(inv(0, 0), inv(1, 1)), 0.0))
+                               : 0.0;
+    // Robust scale: 1.4826 x the median absolute residual of all stance points (sigma of a Gaussian bulk).
+    std::vector<double> a(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) a[i] = std::abs(r[i]);
+    std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2), a.end());
+    const double limit = std::max(o.rejection_sigmas * 1.4826 * a[a.size() / 2], o.min_rejection_m);
+    bool changed = false;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const char keep = std::abs(r[i]) <= limit ? 1 : 0;
+      changed = changed || keep != inlier[i];
+      inlier[i] = keep;
+    }
+    if (!changed) break;
+  }
+  count = 0;  // the final inliers (the last pass may have changed them when max_iterations stopped it)
+  double ss = 0.0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!inlier[i]) continue;
+    const double ri = points[i].z() - (x[0] * points[i].x() + x[1] * points[i].y() + x[2]);
+    ss += ri * ri;
+    ++count;
+  }
+  rms = count > 0 ? std::sqrt(ss / count) : 0.0;
+  f.inliers = count;
+  f.a = x[0];
+  f.b = x[1];
+  f.c = x[2];
+  f.residual_rms_m = rms;
+  f.tilt_rad = std::atan(std::hypot(f.a, f.b));
+  // The inliers' horizontal spread: centroid and principal axes.
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (inlier[i]) mean += points[i].head<2>();
+  }
+  mean /= std::max(count, 1);
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (inlier[i]) cov += (points[i].head<2>() - mean) * (points[i].head<2>() - mean).transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> axes(cov);
+  const Eigen::Vector2d minor = axes.eigenvectors().col(0), major = axes.eigenvectors().col(1);
+  double lo_major = std::numeric_limits<double>::infinity(), hi_major = -lo_major, lo_minor = lo_major,
+         hi_minor = -lo_major;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!inlier[i]) continue;
+    const double u = major.dot(points[i].head<2>() - mean), v = minor.dot(points[i].head<2>() - mean);
+    lo_major = std::min(lo_major, u);
+    hi_major = std::max(hi_major, u);
+    lo_minor = std::min(lo_minor, v);
+    hi_minor = std::max(hi_minor, v);
+  }
+  f.extent_m = count > 0 ? hi_major - lo_major : 0.0;
+  f.width_m = count > 0 ? hi_minor - lo_minor : 0.0;
+  f.pivot = Eigen::Vector3d(mean.x(), mean.y(), f.a * mean.x() + f.b * mean.y() + f.c);
+  if (count < o.min_points) {
+    f.reason = fmt::format("{} stance points, fewer than {}", count, o.min_points);
+  } else if (count < o.min_inlier_fraction * f.points) {
+    f.reason = fmt::format("the plane holds only {:.0f}% of the stance points (uneven ground or steps)",
+                           100.0 * count / f.points);
+  } else if (f.extent_m < o.min_extent_m) {
+    f.reason = fmt::format("the stance points spread over {:.2f} m, less than {:.2f} m", f.extent_m, o.min_extent_m);
+  } else if (!(f.residual_rms_m < o.max_residual_rms_m)) {
+    f.reason = fmt::format("the residual RMS {:.1f} mm is not below {:.1f} mm", 1e3 * f.residual_rms_m,
+                           1e3 * o.max_residual_rms_m);
+  } else if (!(f.tilt_rad < o.max_tilt_rad)) {
+    f.reason = fmt::format("the tilt {:.2f} deg is not below {:.2f} deg", f.tilt_rad * 180.0 / std::numbers::pi,
+                           o.max_tilt_rad * 180.0 / std::numbers::pi);
+  } else {
+    f.accepted = true;
+  }
+  return f;
 }
 
 const Quaterniond& MotionTruth::sample_q_GB(int sample, model::SegmentIndex segment) const {

@@ -19,7 +19,10 @@
 //      other origin p_C = p_P + R_GP o_C. The truth is a rigid-segment skeleton with exactly the model's dimensions
 //      and joints connected exactly. The whole motion is shifted vertically so that the model's lowest floor
 //      landmark (heel or toe tip) is at z = 0: at the calibration frame, or over all motion samples (the mapping's
-//      floor_from).
+//      floor_from). With floor_from stance_plane the floor is a plane fitted to the stance feet of the (filtered)
+//      motion samples; when the fit is good the whole motion (root positions and every orientation sample, and the
+//      calibration pose with them) is turned by one constant rotation q_GU about a horizontal axis through a point
+//      of that plane, so that the plane is level, and then shifted so that it is z = 0 (fit_stance_plane).
 //   5. Continuous time. Each segment's q_GB samples (motion frames) are interpolated by a C4 RotationSpline and the
 //      root joint's positions by a quintic PositionSpline (sim/trajectory.h). Positions, velocities and
 //      accelerations of every segment are the forward kinematics of those curves, differentiated analytically:
@@ -29,6 +32,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <numbers>
 #include <string>
 #include <utility>
 #include <vector>
@@ -45,6 +49,49 @@ namespace kt::sim {
 
 // SegmentState, PointState, point_state, propagate_chain: sim/kinematic_source.h.
 
+// floor_from stance_plane: which motion samples are stance points, and when their plane is trusted.
+struct StancePlaneOptions {
+  // Stance points: per motion sample, each floor landmark (MotionTruth::floor_landmarks()) slower than
+  // speed_threshold_mps (full 3-D speed) and at most height_band_m above that sample's lowest floor landmark.
+  double speed_threshold_mps = 0.2;
+  double height_band_m = 0.02;
+  // The fit: least squares z = a x + b y + c, then points farther than max(rejection_sigmas * 1.4826 MAD,
+  // min_rejection_m) from the plane are dropped and the plane refitted, until the inliers do not change.
+  double rejection_sigmas = 3.0;
+  double min_rejection_m = 0.005;
+  int max_iterations = 20;
+  // Acceptance (all must hold, else lowest_in_motion with a warning): at least min_points inliers, being at least
+  // min_inlier_fraction of the stance points, spread over at least min_extent_m along their major horizontal axis,
+  // with an inlier residual RMS below max_residual_rms_m and a tilt below max_tilt_rad.
+  int min_points = 30;
+  double min_inlier_fraction = 0.8;
+  double min_extent_m = 0.5;
+  // Inliers spread less than this across their major axis (a walk along a line) fit z = s u + c along it only:
+  // the slope across a strip of two feet is the skeleton's left-right difference, not the floor's.
+  double min_width_m = 0.5;
+  double max_residual_rms_m = 0.01;
+  double max_tilt_rad = 5.0 * std::numbers::pi / 180.0;
+};
+
+// The fitted floor plane z = a x + b y + c of a set of stance points (G before levelling).
+struct StancePlaneFit {
+  int points = 0;                 // stance points given
+  int inliers = 0;                // those the final plane kept
+  double a = 0.0, b = 0.0, c = 0.0;
+  double tilt_rad = 0.0;          // angle between the plane's normal (-a, -b, 1) and z: atan(sqrt(a^2 + b^2))
+  double residual_rms_m = 0.0;    // RMS distance (vertical) of the inliers from the plane
+  double extent_m = 0.0;          // inliers' horizontal extent along their major axis (max - min)
+  double width_m = 0.0;           // ... and along the minor axis
+  double tilt_sigma_rad = 0.0;    // standard error of the slope (worst direction) from the least squares
+  bool line = false;              // the inliers were a strip (width_m < min_width_m): no slope across it
+  Eigen::Vector3d pivot = Eigen::Vector3d::Zero();  // on the plane, above the inliers' horizontal centroid
+  bool accepted = false;
+  std::string reason;             // why not accepted ("" when accepted)
+};
+// Fits and judges the plane (StancePlaneOptions). Fewer than 3 points, or points on a vertical line, give an
+// unaccepted fit with its reason.
+StancePlaneFit fit_stance_plane(const std::vector<Eigen::Vector3d>& points, const StancePlaneOptions& options = {});
+
 struct MotionTruthOptions {
   // The subject. mass, sex, foot_length and landmarks_measured are used as given; height and arm_span are replaced
   // by the clip's estimates unless the estimates are switched off below.
@@ -56,6 +103,7 @@ struct MotionTruthOptions {
   // (sim/lowpass.h; Winter 2009: 6 Hz for gait). Marker noise of a millimetre becomes tens of m/s^2 when
   // differentiated twice at 120 Hz; 0 = the raw samples (the curves then pass through them exactly).
   double lowpass_hz = 6.0;
+  StancePlaneOptions stance_plane;  // for the mapping's floor_from: stance_plane
 };
 
 // What the calibration frame gave.
@@ -65,13 +113,25 @@ struct TruthCalibration {
   double height_m = 0.0;             // the body height used (estimated unless switched off)
   double arm_span_measured_m = 0.0;  // source finger tip to finger tip at the calibration frame; 0 when not measured
   double arm_span_model_m = 0.0;     // BodyDimensions::arm_span given to the model (0: its regression)
-  double heading_rad = 0.0;          // the subject's heading at the calibration frame (model::q_GB_reference)
-  double vertical_shift_m = 0.0;     // added to every source height (m): puts the floor at z = 0 (mapping floor_from)
+  double heading_rad = 0.0;          // the subject's heading at the calibration frame (model::q_GB_reference), in
+                                     // the source's G (before the stance-plane levelling, which turns it by < tilt^2)
+  double vertical_shift_m = 0.0;     // added to every source height (m, after the levelling): puts the floor at
+                                     // z = 0 (mapping floor_from)
   double calibration_floor_m = 0.0;  // z of the calibration pose's lowest floor landmark after the shift (0 when
                                      // floor_from is calibration_frame)
   Eigen::Vector3d root_offset_B = Eigen::Vector3d::Zero();  // m, source root joint to the model root, root frame
   std::vector<Eigen::Quaterniond> q_JB;  // per segment: the constant alignment of step 3
-  model::PoseData pose;                  // the model at the calibration frame, shifted (q_GB exactly the pose's)
+  model::PoseData pose;                  // the model at the calibration frame, in G: levelled and shifted with the
+                                         // motion (q_GB = q_GU q_GB_cal, the model's calibration-pose orientation,
+                                         // turned by the levelling q_GU)
+  // The floor. floor_from is what was applied: the mapping's, or lowest_in_motion when stance_plane fell back.
+  FloorFrom floor_from = FloorFrom::kCalibrationFrame;
+  StancePlaneFit floor_fit;  // floor_from stance_plane: the fit (in the source's G, before levelling)
+  // The levelling: v_G = q_GU v_U, with U the global frame before levelling (the BVH world converted to NWU, at the
+  // source's heights plus the calibration frame's shift). Identity unless the stance plane was accepted. Positions:
+  // p_G = R_GU (p_U - pivot) + pivot, then + vertical shift; q_GB = q_GU q_UB.
+  Eigen::Quaterniond q_GU = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d level_pivot_U = Eigen::Vector3d::Zero();  // the rotation's fixed point (on the fitted plane)
 };
 
 class MotionTruth : public KinematicSource {
@@ -112,6 +172,12 @@ class MotionTruth : public KinematicSource {
 
  private:
   explicit MotionTruth(model::SkeletonModel model) : model_(std::move(model)) {}
+  // root_, rotation_ and fits_ from root_samples_ and samples_ on grid_.
+  void build_curves(int motion_start_frame);
+  // The FK of the samples: per sample, the floor landmarks' positions and speeds (the curves pass through the
+  // samples, so this is the truth at the sample times).
+  void floor_landmarks_at_samples(std::vector<std::vector<Eigen::Vector3d>>& p,
+                                  std::vector<std::vector<double>>& speed) const;
 
   model::SkeletonModel model_;
   TruthCalibration calibration_;

@@ -48,7 +48,7 @@ const config::Schema<SourceSection>& source_schema() {
           .add("height_from", &SourceSection::height_from, "how the calibration frame measures the body height",
                {"head_top", "hip_height"})
           .add("floor_from", &SourceSection::floor_from, "what puts the floor at z = 0",
-               {"calibration_frame", "lowest_in_motion"});
+               {"calibration_frame", "lowest_in_motion", "stance_plane"});
   return s;
 }
 
@@ -173,13 +173,31 @@ class MappingReader {
   void read_source(const YAML::Node& node) {
     SourceSection s;
     m_.source_where = at(node, "source");
-    if (node) source_schema().load(node, s, file_, "source");
+    if (node) {
+      check_choice(node, "up_axis", {"y", "z"});
+      check_choice(node, "height_from", {"head_top", "hip_height"});
+      check_choice(node, "floor_from", {"calibration_frame", "lowest_in_motion", "stance_plane"});
+      source_schema().load(node, s, file_, "source");
+    }
     m_.length_unit_m = s.length_unit_m;
     m_.up_axis = s.up_axis == "z" ? UpAxis::kZ : UpAxis::kY;
     m_.calibration_frame = s.calibration_frame;
     m_.motion_start_frame = s.motion_start_frame;
     m_.height_from = s.height_from == "hip_height" ? HeightFrom::kHipHeight : HeightFrom::kHeadTop;
-    m_.floor_from = s.floor_from == "lowest_in_motion" ? FloorFrom::kLowestInMotion : FloorFrom::kCalibrationFrame;
+    m_.floor_from = s.floor_from == "lowest_in_motion" ? FloorFrom::kLowestInMotion
+                    : s.floor_from == "stance_plane"   ? FloorFrom::kStancePlane
+                                                       : FloorFrom::kCalibrationFrame;
+  }
+
+  // A value of `source.<key>` outside `choices`: the error names the closest choice (the schema, which checks the
+  // same list, does not suggest one).
+  void check_choice(const YAML::Node& node, const char* key, const std::vector<std::string>& choices) const {
+    if (!node.IsMap()) return;  // the schema reports it
+    const YAML::Node v = node[key];
+    if (!v || !v.IsScalar()) return;
+    if (std::find(choices.begin(), choices.end(), v.Scalar()) != choices.end()) return;
+    fail(at(v, sub("source", key)),
+         fmt::format("value '{}' is not one of: {}{}", v.Scalar(), join(choices), suggestion(v.Scalar(), choices)));
   }
 
   void read_pose(const YAML::Node& node) {

@@ -42,6 +42,10 @@ enum class HeightFrom {
 enum class FloorFrom {
   kCalibrationFrame,  // the model's lowest floor landmark in the calibration pose is at z = 0
   kLowestInMotion,    // the lowest floor landmark over all motion samples is at z = 0 (the subject never sinks)
+  kStancePlane,       // a plane fitted to the slow, lowest floor landmarks of the motion (the stance feet) is levelled
+                      // (one constant rotation about a horizontal axis) and put at z = 0; when the fit is poor
+                      // (stairs, uneven ground, too little travel) lowest_in_motion, with a warning
+                      // (MotionTruth, docs/motion_truth.md "The floor")
 };
 
 // A name in the mapping file, with where it was written (for errors). A landmark may list alternatives

@@ -19,9 +19,12 @@ source:
   # hip height ratio (human23: 0.530, Winter). Not from Head_End: the cgspeed conversion drops the CMU thorax bone
   # (Spine1 to Neck has length 0), which puts the head top ~10 cm too low (1.47 m instead of ~1.64 m for subject 02).
   height_from: hip_height
-  # The floor from the motion: frame 0 carries the root position of frame 1, mid-stride, so the straight T-pose legs
-  # of frame 0 reach ~7 cm below the real floor; the lowest heel or toe over the clip is the floor instead.
-  floor_from: lowest_in_motion
+  # The floor from the motion, not from frame 0: frame 0 carries the root position of frame 1, mid-stride, so the
+  # straight T-pose legs of frame 0 reach ~7 cm below the real floor. The CMU floors are also tilted against the
+  # capture's vertical (cmu_02_01: the stance sole rises 5 cm over the walk, 0.96 deg): the plane of the stance feet
+  # is levelled and put at z = 0; on stairs, uneven ground or too little travel this falls back to the lowest heel
+  # or toe over the clip (lowest_in_motion) with a warning (docs/motion_truth.md, "The floor").
+  floor_from: stance_plane
 
 # The model's pose at the calibration frame: the reference pose (arms beside the body) with the upper arms abducted
 # 90 deg at the glenohumeral joint; forearms and hands continue the upper arm (palms down). Right abduction is a

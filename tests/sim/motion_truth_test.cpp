@@ -11,7 +11,9 @@
 #include <filesystem>
 #include <functional>
 #include <new>
+#include <limits>
 #include <numbers>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -152,7 +154,8 @@ TEST(MotionTruthCmu, TheCalibrationFrameIsTheModelsTPose) {
   const Vector3d right_G = ref * Vector3d::UnitZ();  // the subject's right in the reference pose
   for (int i = 0; i < m.segment_count(); ++i) {
     const std::string& name = m.segments()[static_cast<std::size_t>(i)].name;
-    const Quaterniond& q = c.pose.q_GB[static_cast<std::size_t>(i)];
+    // The pose turns with the motion by the floor's levelling q_GU (floor_from stance_plane); undone here.
+    const Quaterniond q = c.q_GU.conjugate() * c.pose.q_GB[static_cast<std::size_t>(i)];
     const bool right_arm = name == "RightUpperArm" || name == "RightForeArm" || name == "RightHand";
     const bool left_arm = name == "LeftUpperArm" || name == "LeftForeArm" || name == "LeftHand";
     if (right_arm || left_arm) {
@@ -172,7 +175,8 @@ TEST(MotionTruthCmu, TheCalibrationFrameIsTheModelsTPose) {
 TEST(MotionTruthCmu, SampledOrientationsAreTheBvhOrientations) {
   const MotionTruth& t = cmu_raw_truth();
   const io::BvhClip clip = io::read_bvh(kCmuClip, cmu_mapping().bvh_options());
-  const Quaterniond q_GW(rotation_G_from_source(UpAxis::kY));
+  // The BVH world to G, then the floor's levelling (floor_from stance_plane: q_GU, a constant rotation).
+  const Quaterniond q_GW = t.calibration().q_GU * Quaterniond(rotation_G_from_source(UpAxis::kY));
   const model::SkeletonModel& m = t.model();
   const auto seg = [&](const char* n) { return *m.find_segment(n); };
   const int lower_back = clip.find("LowerBack"), spine = clip.find("Spine"), thigh = clip.find("RightUpLeg");
@@ -236,12 +240,12 @@ TEST(MotionTruthCmu, FeetNearTheFloorAndAWalkingSpeed) {
               st.foot_floor_min_m, st.foot_floor_p05_m, st.foot_floor_p50_m, st.foot_floor_p95_m,
               st.foot_floor_max_m, 100 * st.foot_floor_within_5cm, st.pelvis_speed_mean_mps,
               st.pelvis_path_speed_mps, st.max_angular_rate_radps, st.max_angular_rate_segment.c_str());
-  // floor_from lowest_in_motion: the lowest heel or toe over the clip is the floor.
-  EXPECT_NEAR(st.foot_floor_min_m, 0.0, 1e-9);
-  // A foot is on the floor in walking: the lowest foot point within 5 cm in most frames. (It drifts up by ~5 cm over
-  // the clip in the source itself: the CMU stance toe rises from 1.5 cm to 6.5 cm between frames 16 and 330.)
-  EXPECT_GT(st.foot_floor_within_5cm, 0.5);
-  EXPECT_LT(st.foot_floor_p95_m, 0.08);
+  // floor_from stance_plane: the levelled stance plane is z = 0, so the lowest heel or toe dips a little below it
+  // (-1.9 cm at the worst frame; the fit's residual RMS is 7 mm) and is near it in every frame of the walk.
+  EXPECT_LT(st.foot_floor_min_m, 0.0);
+  EXPECT_GT(st.foot_floor_min_m, -0.03);
+  EXPECT_GT(st.foot_floor_within_5cm, 0.95);
+  EXPECT_LT(st.foot_floor_p95_m, 0.03);
   EXPECT_GT(st.pelvis_speed_mean_mps, 0.5);
   EXPECT_LT(st.pelvis_speed_mean_mps, 2.0);
 }
@@ -522,20 +526,27 @@ TEST(MotionTruthShared, AllClipsMapAndTheirStatsArePrinted) {
     const TruthStats st = truth_stats(t);
     const double rk4 = rk4_orientation_error(t, 1000.0);
     const double rk4_fine = rk4_orientation_error(t, 2000.0);
+    const bool flips = std::any_of(t.warnings().begin(), t.warnings().end(),
+                                   [](const std::string& w) { return w.find(" turns ") != std::string::npos; });
     std::printf("%-38s %5.1f %6.3f %6.3f | %8.3f %6.3f %6.3f %6.3f %4.0f%% | %5.2f %6.1f %4.0f%s | %8.1e %8.1e\n",
                 path.stem().c_str(), st.duration_s, st.height_m, st.arm_span_m, st.foot_floor_p05_m,
                 st.foot_floor_p50_m, st.foot_floor_p95_m, st.foot_floor_max_m, 100 * st.foot_floor_within_5cm,
                 st.pelvis_speed_mean_mps, st.max_angular_rate_radps, st.max_step_rad * 180 / kPi,
-                t.warnings().empty() ? " " : "!", rk4, rk4_fine);
+                flips ? "!" : " ", rk4, rk4_fine);
     for (const std::string& w : t.warnings()) std::printf("    %s\n", w.c_str());
     EXPECT_GT(st.height_m, 1.2);
     EXPECT_LT(st.height_m, 2.1);
-    EXPECT_NEAR(st.foot_floor_min_m, 0.0, 1e-9);
+    if (t.calibration().floor_from == FloorFrom::kLowestInMotion) {
+      EXPECT_NEAR(st.foot_floor_min_m, 0.0, 1e-9);
+    } else {  // a levelled stance plane at z = 0: the feet dip below it in the clips' odd frames (heel turns, flips)
+      EXPECT_LT(st.foot_floor_min_m, 0.0);
+      EXPECT_GT(st.foot_floor_min_m, -0.15);
+    }
     EXPECT_LT(st.max_fit_residual_rad, 1e-9);
     // The strapdown property on every clip whose data has no flips (steps under 60 deg between frames). RK4 is
     // 4th order: its error is ~T dt^4 |d5q| and the noisiest clips (toes at 250 rad/s in cmu_35_17) need 2 kHz for
     // 1e-6 rad; at 1 kHz they stay within 1e-5.
-    if (t.warnings().empty()) {
+    if (!flips) {
       EXPECT_LT(rk4, 1e-5);
       EXPECT_LT(rk4_fine, 1e-6);
     }
@@ -580,6 +591,249 @@ TEST(MotionTruthCmu, LowPassMakesTheAccelerationsPhysiological) {
               worst * 180 / std::numbers::pi);
   EXPECT_LT(std::sqrt(sum2 / count), 0.02) << "rad";
   EXPECT_LT(worst, 0.2) << "rad";
+}
+
+}  // namespace
+}  // namespace kt::sim
+
+// ---- floor_from stance_plane --------------------------------------------------------------------------------------
+
+namespace kt::sim {
+namespace {
+
+SkeletonMapping with_floor(FloorFrom f) {
+  SkeletonMapping m = cmu_mapping();
+  m.floor_from = f;
+  return m;
+}
+
+// The contact-truth test (sim/aiding/contact_truth.h, defaults): the fraction of sample times at which at least one
+// floor landmark (heel, toe tip) is below 0.03 m and slower than 0.25 m/s.
+double foot_contact_fraction(const MotionTruth& t, double height_m = 0.03, double speed_mps = 0.25) {
+  std::vector<SegmentState> s;
+  int hits = 0;
+  for (int k = 0; k < t.sample_count(); ++k) {
+    t.evaluate(t.grid().sample_time_s(k), s);
+    bool any = false;
+    for (const model::LandmarkIndex l : t.floor_landmarks()) {
+      const model::Landmark& lm = t.model().landmark(l);
+      const PointState p = point_state(s[lm.segment.slot()], lm.p_B);
+      any = any || (p.p_G.z() < height_m && p.v_G.norm() < speed_mps);
+    }
+    hits += any;
+  }
+  return static_cast<double>(hits) / t.sample_count();
+}
+
+// The bundled walk's clip with its motion frames (not the T-pose of frame 0) turned by R_W about the BVH root: the
+// root position and the root's ZYX rotation channels (this clip's order), i.e. the whole recorded motion in a world
+// turned by R_W. A raise_m added to the root height from frame `raise_from` on puts the rest of the walk on a step.
+io::BvhClip turned_walk(const Eigen::Matrix3d& R_W, double raise_m = 0.0, int raise_from = 1 << 30) {
+  io::BvhClip clip = io::read_bvh(kCmuClip, cmu_mapping().bvh_options());
+  const io::BvhJoint& root = clip.joints.front();
+  EXPECT_EQ(root.channels.size(), 6u);
+  EXPECT_EQ(root.channels[3], io::BvhChannel::kZrot);
+  EXPECT_EQ(root.channels[4], io::BvhChannel::kYrot);
+  EXPECT_EQ(root.channels[5], io::BvhChannel::kXrot);
+  const int c0 = root.channel_offset;
+  for (int f = 1; f < clip.frame_count(); ++f) {
+    const Eigen::Vector3d p = root.offset + clip.frames.row(f).segment<3>(c0).transpose();
+    const Eigen::Vector3d zyx = clip.frames.row(f).segment<3>(c0 + 3).transpose() * kPi / 180.0;
+    const Eigen::Matrix3d R = R_W * (Eigen::AngleAxisd(zyx[0], Vector3d::UnitZ()) *
+                                     Eigen::AngleAxisd(zyx[1], Vector3d::UnitY()) *
+                                     Eigen::AngleAxisd(zyx[2], Vector3d::UnitX()))
+                                        .toRotationMatrix();
+    Vector3d pn = R_W * p - root.offset;
+    if (f >= raise_from) pn.y() += raise_m;  // W.y is up
+    clip.frames.row(f).segment<3>(c0) = pn.transpose();
+    clip.frames.row(f).segment<3>(c0 + 3) = R.eulerAngles(2, 1, 0).transpose() * 180.0 / kPi;
+  }
+  return clip;
+}
+
+// The stance points of a truth as fit_stance_plane sees them (StancePlaneOptions defaults), z after the floor.
+std::vector<Vector3d> stance_points(const MotionTruth& t, const StancePlaneOptions& o = {}) {
+  std::vector<Vector3d> out;
+  std::vector<SegmentState> s;
+  for (int k = 0; k < t.sample_count(); ++k) {
+    t.evaluate(t.grid().sample_time_s(k), s);
+    std::vector<PointState> p;
+    double low = std::numeric_limits<double>::infinity();
+    for (const model::LandmarkIndex l : t.floor_landmarks()) {
+      const model::Landmark& lm = t.model().landmark(l);
+      p.push_back(point_state(s[lm.segment.slot()], lm.p_B));
+      low = std::min(low, p.back().p_G.z());
+    }
+    for (const PointState& x : p) {
+      if (x.v_G.norm() < o.speed_threshold_mps && x.p_G.z() <= low + o.height_band_m) out.push_back(x.p_G);
+    }
+  }
+  return out;
+}
+
+double percentile_abs_z(const std::vector<Vector3d>& points, double q) {
+  std::vector<double> z;
+  for (const Vector3d& p : points) z.push_back(std::abs(p.z()));
+  std::sort(z.begin(), z.end());
+  return z[static_cast<std::size_t>(q * static_cast<double>(z.size() - 1))];
+}
+
+// fit_stance_plane on synthetic points: a plane sloping 2 deg along x over a 3 m x 0.8 m area, with 4 mm noise and
+// 10 % outliers 3-10 cm above it (feet not yet flat), gives back the slope to well under 0.1 deg (the slope's
+// standard error with 400 inliers over 3 m is ~0.005 deg) and rejects the outliers (3.5 sigma or more away).
+TEST(StancePlane, FitRecoversASlopeAndRejectsOutliers) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.004);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double slope = std::tan(2.0 * kPi / 180.0);
+  std::vector<Vector3d> pts;
+  for (int i = 0; i < 440; ++i) {
+    const double x = 3.0 * u(rng), y = 0.8 * u(rng);
+    pts.emplace_back(x, y, 0.1 + slope * x + noise(rng) + (i % 11 == 0 ? 0.03 + 0.07 * u(rng) : 0.0));
+  }
+  const StancePlaneFit f = fit_stance_plane(pts);
+  EXPECT_TRUE(f.accepted) << f.reason;
+  EXPECT_FALSE(f.line);
+  EXPECT_EQ(f.inliers, 400);
+  EXPECT_NEAR(f.tilt_rad * 180 / kPi, 2.0, 0.1);
+  EXPECT_NEAR(f.residual_rms_m, 0.004, 0.001);
+  EXPECT_NEAR(f.pivot.z(), 0.1 + slope * f.pivot.x(), 0.002);
+  // Too few, or no spread: not accepted, with the reason.
+  EXPECT_FALSE(fit_stance_plane({pts.begin(), pts.begin() + 2}).accepted);
+  std::vector<Vector3d> spot;
+  for (int i = 0; i < 100; ++i) spot.emplace_back(0.1 * u(rng), 0.1 * u(rng), noise(rng));
+  const StancePlaneFit small = fit_stance_plane(spot);
+  EXPECT_FALSE(small.accepted);
+  EXPECT_NE(small.reason.find("spread over"), std::string::npos) << small.reason;
+}
+
+// The bundled walk with the CMU mapping (floor_from stance_plane): the stance foot's sole, which rises by ~5 cm over
+// the walk with lowest_in_motion, is on z = 0 after the levelling. The fit's residual RMS is ~7 mm (the model's foot
+// is not the CMU foot: its heel and toe tip do not touch the floor together at every stance frame; marker noise is
+// ~1 mm), so 1.5 cm is ~2 sigma: 95 % of the stance points lie within it, against under a third with
+// lowest_in_motion (stance points from 0 to 7 cm).
+TEST(MotionTruthCmu, StancePlaneLevelsTheWalk) {
+  const MotionTruth& t = cmu_truth();
+  const TruthCalibration& c = t.calibration();
+  ASSERT_EQ(c.floor_from, FloorFrom::kStancePlane);
+  const StancePlaneFit& f = c.floor_fit;
+  std::printf("cmu_02_01: stance plane tilt %.2f deg (+- %.2f), residual RMS %.1f mm, %d of %d points over %.2f x "
+              "%.2f m%s\n",
+              f.tilt_rad * 180 / kPi, f.tilt_sigma_rad * 180 / kPi, 1e3 * f.residual_rms_m, f.inliers, f.points,
+              f.extent_m, f.width_m, f.line ? " (a strip: slope along it only)" : "");
+  EXPECT_TRUE(f.accepted);
+  EXPECT_TRUE(f.line);
+  // The slope along the walk: 0.96 deg here (1.2 deg from the sole's rise in the source; between 0.95 and 0.96 for
+  // stance bands of 1-3 cm); a guard around it.
+  EXPECT_GT(f.tilt_rad * 180 / kPi, 0.6);
+  EXPECT_LT(f.tilt_rad * 180 / kPi, 1.5);
+  EXPECT_NEAR(math::angle(c.q_GU), f.tilt_rad, 1e-12);
+  EXPECT_NEAR((c.q_GU * Vector3d(-f.a, -f.b, 1.0).normalized() - Vector3d::UnitZ()).norm(), 0.0, 1e-12);
+  const std::vector<Vector3d> after = stance_points(t);
+  const MotionTruth flat = MotionTruth::from_file(kCmuClip, with_floor(FloorFrom::kLowestInMotion));
+  const std::vector<Vector3d> before = stance_points(flat);
+  const auto within = [](const std::vector<Vector3d>& p) {
+    return static_cast<double>(std::count_if(p.begin(), p.end(), [](const Vector3d& x) { return std::abs(x.z()) < 0.015; })) /
+           static_cast<double>(p.size());
+  };
+  std::printf("cmu_02_01: stance points within 1.5 cm of z = 0: %.0f%% levelled, %.0f%% lowest_in_motion; |z| p95 "
+              "%.1f mm levelled; foot contact (0.03 m, 0.25 m/s) in %.0f%% of frames, %.0f%% before\n",
+              100 * within(after), 100 * within(before), 1e3 * percentile_abs_z(after, 0.95),
+              100 * foot_contact_fraction(t), 100 * foot_contact_fraction(flat));
+  EXPECT_GT(within(after), 0.95);
+  EXPECT_LT(within(before), 0.5);
+  EXPECT_LT(percentile_abs_z(after, 0.95), 0.015);
+  EXPECT_GT(foot_contact_fraction(t), 0.9);  // walking: always a foot on the floor (before: 25 %)
+  EXPECT_TRUE(flat.warnings().empty());
+  EXPECT_EQ(flat.calibration().q_GU.coeffs(), Quaterniond::Identity().coeffs());
+}
+
+// A clip turned by a known 2 deg about the horizontal axis across the walk (W.x, the subject's left: G's y) is
+// levelled back to what the untouched clip gives: the two levellings differ by the 2 deg turn to within 0.1 deg (the
+// difference's tilt; a rotation about z between them is not the floor's). The fit sees the same points turned, so
+// only the spline of turned samples and the low-pass (both invariant to a constant rotation up to rounding) differ.
+TEST(MotionTruthCmu, ATiltedWalkIsLevelledBack) {
+  const double tilt = 2.0 * kPi / 180.0;
+  const Eigen::Matrix3d R_W = Eigen::AngleAxisd(tilt, Vector3d::UnitX()).toRotationMatrix();
+  const MotionTruth t = MotionTruth::from_clip(turned_walk(R_W), cmu_mapping());
+  const TruthCalibration& c = t.calibration();
+  ASSERT_TRUE(c.floor_fit.accepted) << c.floor_fit.reason;
+  const Eigen::Matrix3d R_GW = rotation_G_from_source(UpAxis::kY);
+  const Quaterniond T_G(Eigen::Matrix3d(R_GW * R_W * R_GW.transpose()));  // the turn in G
+  const Quaterniond d = c.q_GU * T_G * cmu_truth().calibration().q_GU.conjugate();
+  const double d_tilt = std::acos(std::clamp((d * Vector3d::UnitZ()).z(), -1.0, 1.0));
+  std::printf("tilted walk: fitted tilt %.3f deg (untouched %.3f deg, turn 2 deg); levellings differ by %.4f deg "
+              "of tilt\n",
+              c.floor_fit.tilt_rad * 180 / kPi, cmu_truth().calibration().floor_fit.tilt_rad * 180 / kPi,
+              d_tilt * 180 / kPi);
+  EXPECT_LT(d_tilt, 0.1 * kPi / 180.0);
+  // The levelled motions agree: the pelvis orientation's inclination at every sample within 0.1 deg.
+  for (int k = 0; k < t.sample_count(); k += 10) {
+    const Vector3d up_a = t.sample_q_GB(k, model::SegmentIndex(0)) * Vector3d::UnitY();
+    const Vector3d up_b = cmu_truth().sample_q_GB(k, model::SegmentIndex(0)) * Vector3d::UnitY();
+    EXPECT_NEAR(std::asin(up_a.z()), std::asin(up_b.z()), 0.1 * kPi / 180.0) << k;
+  }
+  EXPECT_TRUE(t.warnings().empty()) << t.warnings().front();
+  EXPECT_LT(percentile_abs_z(stance_points(t), 0.95), 0.015);
+}
+
+// A floor that is not one plane (the second half of the walk on a 15 cm step): the fit is rejected, the truth falls
+// back to lowest_in_motion, and a warning says why.
+TEST(MotionTruthCmu, APoorStancePlaneFallsBackWithAWarning) {
+  const io::BvhClip clip = turned_walk(Eigen::Matrix3d::Identity(), 0.15, 172);
+  const MotionTruth t = MotionTruth::from_clip(clip, cmu_mapping());
+  const TruthCalibration& c = t.calibration();
+  EXPECT_FALSE(c.floor_fit.accepted);
+  EXPECT_FALSE(c.floor_fit.reason.empty());
+  EXPECT_EQ(c.floor_from, FloorFrom::kLowestInMotion);
+  EXPECT_EQ(c.q_GU.coeffs(), Quaterniond::Identity().coeffs());
+  ASSERT_FALSE(t.warnings().empty());
+  const std::string& w = t.warnings().front();
+  std::printf("step: %s\n", w.c_str());
+  EXPECT_NE(w.find("floor_from stance_plane"), std::string::npos) << w;
+  EXPECT_NE(w.find(c.floor_fit.reason), std::string::npos) << w;
+  EXPECT_NE(w.find("using lowest_in_motion"), std::string::npos) << w;
+  EXPECT_NEAR(truth_stats(t).foot_floor_min_m, 0.0, 1e-9);  // lowest_in_motion
+}
+
+// The shared clips: the measurements of docs/motion_truth.md ("The floor"). The stairs and the uneven terrain must
+// fall back; the level walk and runs are levelled.
+TEST(MotionTruthShared, StancePlaneOnEveryClip) {
+  if (!std::filesystem::is_directory(kSharedMocap)) GTEST_SKIP() << kSharedMocap << " is absent";
+  std::vector<std::filesystem::path> clips;
+  for (const auto& e : std::filesystem::directory_iterator(kSharedMocap)) {
+    if (e.path().extension() == ".bvh") clips.push_back(e.path());
+  }
+  std::sort(clips.begin(), clips.end());
+  const SkeletonMapping before = with_floor(FloorFrom::kLowestInMotion);
+  std::printf("%-38s %6s %6s %7s %11s %13s %-9s %8s %8s %8s\n", "clip", "tilt°", "±", "rms mm", "inliers", "extent m",
+              "decision", "before", "after", "min z");
+  for (const auto& path : clips) {
+    SCOPED_TRACE(path.filename().string());
+    const MotionTruth a = MotionTruth::from_file(path.string(), before);
+    const MotionTruth b = MotionTruth::from_file(path.string(), cmu_mapping());
+    const StancePlaneFit& f = b.calibration().floor_fit;
+    const double ca = foot_contact_fraction(a), cb = foot_contact_fraction(b);
+    std::printf("%-38s %6.2f %6.2f %7.1f %5d/%5d %6.2f x %4.2f %-9s %7.0f%% %7.0f%% %8.3f %s\n", path.stem().c_str(),
+                f.tilt_rad * 180 / kPi, f.tilt_sigma_rad * 180 / kPi, 1e3 * f.residual_rms_m, f.inliers, f.points,
+                f.extent_m, f.width_m, f.accepted ? (f.line ? "levelled-" : "levelled") : "fallback", 100 * ca,
+                100 * cb, truth_stats(b).foot_floor_min_m, f.reason.c_str());
+    const std::string stem = path.stem().string();
+    if (stem.find("stairs") != std::string::npos || stem.find("uneven") != std::string::npos) {
+      EXPECT_FALSE(f.accepted);
+      ASSERT_FALSE(b.warnings().empty());
+      EXPECT_NE(b.warnings().front().find("floor_from stance_plane"), std::string::npos);
+    }
+    if (stem == "cmu_02_01_walk" || stem == "cmu_02_03_runjog" || stem == "cmu_13_26_direct_traffic_wave") {
+      EXPECT_TRUE(f.accepted) << f.reason;
+    }
+    if (f.accepted) {
+      EXPECT_LT(f.tilt_rad, 3.0 * kPi / 180.0);
+      EXPECT_GE(cb, ca);  // levelling never loses contacts here
+    } else {
+      EXPECT_EQ(cb, ca);  // the fallback is lowest_in_motion exactly
+    }
+  }
 }
 
 }  // namespace

@@ -63,7 +63,7 @@ TEST(SkeletonMapping, CmuMappingLoads) {
   EXPECT_EQ(m.calibration_frame, 0);
   EXPECT_EQ(m.motion_start_frame, 1);
   EXPECT_EQ(m.height_from, HeightFrom::kHipHeight);
-  EXPECT_EQ(m.floor_from, FloorFrom::kLowestInMotion);
+  EXPECT_EQ(m.floor_from, FloorFrom::kStancePlane);
   EXPECT_EQ(m.calibration_pose_name, "t_pose");
   ASSERT_EQ(m.calibration_pose.size(), 2u);
   EXPECT_EQ(m.segments.size(), 23u);
@@ -199,6 +199,34 @@ TEST(SkeletonMappingErrors, FileContentErrorsNameTheirLine) {
     }
   }
   EXPECT_THROW(load_skeleton_mapping("/nonexistent/mapping.yaml"), config::ConfigError);
+}
+
+// source.floor_from takes calibration_frame, lowest_in_motion and stance_plane; a misspelt value is an error at its
+// line that lists the values and names the closest.
+TEST(SkeletonMappingErrors, FloorFromValues) {
+  const std::string original = read_text(default_mapping_path("cmu_to_human23"));
+  ASSERT_NE(original.find("floor_from: stance_plane"), std::string::npos);
+  for (const auto& [value, expected] : {std::pair<std::string, FloorFrom>{"calibration_frame", FloorFrom::kCalibrationFrame},
+                                        {"lowest_in_motion", FloorFrom::kLowestInMotion},
+                                        {"stance_plane", FloorFrom::kStancePlane}}) {
+    const std::string path = write_temp("floor_" + value + ".yaml",
+                                        replace_all(original, "floor_from: stance_plane", "floor_from: " + value));
+    EXPECT_EQ(load_skeleton_mapping(path).floor_from, expected) << value;
+  }
+  const std::string text = replace_all(original, "floor_from: stance_plane", "floor_from: stance_plain");
+  const std::string path = write_temp("floor_typo.yaml", text);
+  try {
+    load_skeleton_mapping(path);
+    FAIL() << "no error";
+  } catch (const config::ConfigError& e) {
+    EXPECT_EQ(e.file(), path);
+    EXPECT_EQ(e.line(), line_of(text, "floor_from: stance_plain")) << e.what();
+    EXPECT_EQ(e.key(), "source.floor_from") << e.what();
+    EXPECT_NE(std::string(e.what()).find("'stance_plain' is not one of: calibration_frame, lowest_in_motion, "
+                                         "stance_plane; did you mean 'stance_plane'?"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 // A clip with fewer than 4 motion frames (the CMU walk cut to a T-pose and three frames) cannot carry a quintic
