@@ -65,6 +65,17 @@ struct SimulateOptions {
 };
 int run_simulate(const SimulateOptions& o);
 
+// kinetrack process REC -o DIR: the full-body engine on a recording.
+struct ProcessCliOptions {
+  std::string recording;
+  std::string out_dir;
+  std::string config_path;  // YAML with sections body, calibration, contacts
+  std::string model_path;
+  std::string covariance;   // "" = the config's
+  bool quiet = false;
+};
+int run_process(const ProcessCliOptions& o);
+
 // kinetrack demo / evaluate broad: orient every *_imu.csv of a folder that has a matching *_ref.csv and print the
 // accuracy table. Writes the estimates to out_dir when it is not empty.
 struct BroadOptions {

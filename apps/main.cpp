@@ -138,6 +138,20 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   c_sim->add_flag("--json", simo.json, "print the summary as JSON");
 
+  // process
+  kt::app::ProcessCliOptions proc;
+  auto* c_proc = app.add_subcommand("process", "Full-body engine: calibrate and track every segment of a recording");
+  c_proc->add_option("recording", proc.recording, "recording (.ktr: native, simulated or imported)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  c_proc->add_option("-o,--out", proc.out_dir, "output folder")->required();
+  c_proc->add_option("--config", proc.config_path, "YAML with sections body, calibration, contacts")
+      ->check(CLI::ExistingFile);
+  c_proc->add_option("--model", proc.model_path, "model YAML (default: the recording's, scaled to its body)");
+  c_proc->add_option("--covariance", proc.covariance, "per_sensor (fast) or dense (reference)")
+      ->check(CLI::IsMember({"per_sensor", "dense"}));
+  c_proc->add_flag("-q,--quiet", proc.quiet, "no progress bar");
+
   // import
   auto* c_import = app.add_subcommand("import", "Import real recordings into the native format (.ktr)");
   c_import->require_subcommand(1);
@@ -193,6 +207,7 @@ int main(int argc, char** argv) {
     if (*c_demo) return kt::app::run_broad_table(demo);
     if (*c_info) return kt::app::run_info(info_path, info_json);
     if (*c_sim) return kt::app::run_simulate(simo);
+    if (*c_proc) return kt::app::run_process(proc);
     if (*c_import_csv) return kt::app::run_import_csv_folder(imp_csv);
     if (*c_import_mt) return kt::app::run_import_mtmanager(imp_mt);
   } catch (const kt::config::ConfigError& e) {

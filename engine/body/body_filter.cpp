@@ -93,6 +93,7 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
   acc_.assign(static_cast<std::size_t>(n), Accumulator{});
   estimates_.assign(static_cast<std::size_t>(n), SensorEstimate{});
   last_.assign(static_cast<std::size_t>(n), FrameSample{});
+  previous_.assign(static_cast<std::size_t>(n), FrameSample{});
   if (params_.covariance == "per_sensor") {
     std::vector<eskf::Filter::CovarianceGroup> groups;
     for (int i = 0; i < n; ++i) groups.push_back({12 * i, 12});
@@ -132,26 +133,34 @@ void BodyFilter::initialise(std::span<const Quaterniond> q_GS, std::span<const V
   mag_ = mag;
   for (Accumulator& a : acc_) a = Accumulator{};
   frame_in_interval_ = 0;
+  first_frame_ = true;
   initialised_ = true;
   refresh_estimates();
 }
 
-void BodyFilter::propagate(int i, const FrameSample& sample) {
+void BodyFilter::propagate(int i, const FrameSample& prev, const FrameSample& sample) {
+  // From the previous frame's time to this one's, with the two samples at its ends (trapezoidal, second order):
+  // the state then belongs to this frame's time. (Integrating each sample forward over the period after it would
+  // put every output one sample late: 8 ms at 120 Hz, degrees on a swinging foot.)
   eskf::State& s = filter_.state();
   const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
   const double dt = dt_;
   const Quaterniond q = s.quat(b.q);
-  const Matrix3d R = q.toRotationMatrix();
-  const Vector3d w = sample.w_S - Vector3d(s.vec(b.bg));
-  const Vector3d a = R * sample.f_S + g_G_;
+  const Matrix3d R0 = q.toRotationMatrix();
+  const Vector3d bias = s.vec(b.bg);
+  const Vector3d w = 0.5 * (prev.w_S + sample.w_S) - bias;
   const Vector3d wdt = w * dt;
-  s.set_quat(b.q, (q * math::exp_quat(wdt)).normalized());
-  s.vec(b.p) += Vector3d(s.vec(b.v)) * dt + 0.5 * a * dt * dt;
-  s.vec(b.v) += a * dt;
-  // Error transition of this step (blocks: theta 0, p 3, v 6, b_g 9).
+  const Quaterniond q1 = (q * math::exp_quat(wdt)).normalized();
+  const Matrix3d R1 = q1.toRotationMatrix();
+  const Vector3d a0 = R0 * prev.f_S + g_G_, a1 = R1 * sample.f_S + g_G_;
+  s.set_quat(b.q, q1);
+  s.vec(b.p) += Vector3d(s.vec(b.v)) * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt;  // exact for a linear in time
+  s.vec(b.v) += 0.5 * (a0 + a1) * dt;
+  // Error transition of this step (blocks: theta 0, p 3, v 6, b_g 9), at the interval's mean specific force.
+  const Vector3d f = 0.5 * (prev.f_S + sample.f_S);
+  const Matrix3d R = R0 * math::exp_mat(0.5 * wdt);
   Mat12 F = Mat12::Identity();
-  const Matrix3d Rf = R * math::skew(sample.f_S);
-  F.block<3, 3>(0, 0) = math::exp_mat(wdt).transpose();
+  const Matrix3d Rf = R * math::skew(f);  F.block<3, 3>(0, 0) = math::exp_mat(wdt).transpose();
   F.block<3, 3>(0, 9) = -math::right_jacobian(wdt) * dt;
   F.block<3, 3>(3, 0) = -0.5 * Rf * dt * dt;
   F.block<3, 3>(3, 6) = Matrix3d::Identity() * dt;
@@ -194,9 +203,12 @@ void BodyFilter::step(std::span<const FrameSample> samples, std::span<const Cont
       held.w_S.setZero();
       held.f_S = filter_.state().quat(blocks_[static_cast<std::size_t>(i)].q).conjugate() * (-g_G_);
     }
-    propagate(i, held);
+    FrameSample& prev = previous_[static_cast<std::size_t>(i)];
+    if (!first_frame_) propagate(i, prev, held);  // the first frame is the initial state's time
+    prev = held;
   }
   ++counters_.frames;
+  first_frame_ = false;
   if (++frame_in_interval_ >= frames_per_correction_) {
     correct(contacts);
     frame_in_interval_ = 0;

@@ -2,8 +2,9 @@
 // The full-body fusion filter (MVN paper sections II-B to II-F), on the generic ESKF core.
 //
 // State, per sensor s (suit order): q_GS (SO(3)), p_s (m, the sensor point in G = NWU), v_s (m/s), b_g,s (rad/s).
-// Prediction (eqs. 2-4): strapdown inertial navigation of every sensor at every frame,
-//   q <- q Exp((w - b_g) dt),  a = R_GS f + g_G,  p <- p + v dt + a dt^2 / 2,  v <- v + a dt,
+// Prediction (eqs. 2-4): strapdown inertial navigation of every sensor from frame to frame, trapezoidal on the
+// samples at both ends (so the state belongs to the frame's time):
+//   q1 = q0 Exp((w0 + w1)/2 - b_g) dt),  a_k = R_k f_k + g_G,  p += v dt + (a0/3 + a1/6) dt^2,  v += (a0 + a1)/2 dt,
 // with the per-sensor error transition accumulated over the frames between two corrections (right error):
 //   F_qq = Exp(-w dt), F_qb = -J_r(w dt) dt, F_vq = -R [f]x dt, F_pq = -R [f]x dt^2 / 2, F_pv = I dt,
 // and the white-noise covariance of the gyroscope (angle random walk), the accelerometer (velocity random walk, which
@@ -133,7 +134,7 @@ class BodyFilter {
     Eigen::Matrix<double, 12, 12> Phi = Eigen::Matrix<double, 12, 12>::Identity();
     Eigen::Matrix<double, 12, 12> Q = Eigen::Matrix<double, 12, 12>::Zero();
   };
-  void propagate(int i, const FrameSample& s);
+  void propagate(int i, const FrameSample& prev, const FrameSample& sample);
   void correct(std::span<const ContactConstraint> contacts);
   void refresh_estimates();
 
@@ -141,11 +142,12 @@ class BodyFilter {
   BodyFilterParams params_;
   double dt_;
   int frames_per_correction_;
+  std::vector<SensorBlocks> blocks_;  // before filter_: make_state fills it while filter_ is constructed
   eskf::Filter filter_;
-  std::vector<SensorBlocks> blocks_;
   std::vector<Accumulator> acc_;
   std::vector<SensorEstimate> estimates_;
-  std::vector<FrameSample> last_;  // the last valid sample per sensor (a dropout repeats it)
+  std::vector<FrameSample> last_;      // the last valid sample per sensor (a dropout repeats it)
+  std::vector<FrameSample> previous_;  // the sample used at the previous frame
   std::optional<MagReference> mag_;
   eskf::ChannelId ch_link_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_;
   std::vector<std::pair<int, Eigen::Vector3d>> lever_cache_;  // per landmark: sensor and l_S (sensor -1: none)
@@ -154,6 +156,7 @@ class BodyFilter {
   Eigen::Vector3d g_G_;
   int frame_in_interval_ = 0;
   bool initialised_ = false;
+  bool first_frame_ = true;
 };
 
 }  // namespace kt::body

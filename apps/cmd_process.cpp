@@ -1,0 +1,196 @@
+// kinetrack process: a recording through the full-body engine -> a results file, CSV files per quantity and a
+// summary (docs/body_engine.md).
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
+#include "apps/commands.h"
+#include "apps/progress_bar.h"
+#include "apps/version.h"
+#include "config/config.h"
+#include "engine/body/body_processor.h"
+#include "io/body_kinematics.h"
+
+namespace kt::app {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr double kDeg = 180.0 / std::numbers::pi;
+
+// One CSV per quantity: t, then one column group per segment.
+void write_segment_csv(const fs::path& file, const io::BodyKinematics& b, const char* what) {
+  std::ofstream out(file);
+  if (!out) throw std::runtime_error(fmt::format("{}: cannot write", file.string()));
+  const std::string q = what;
+  out << "t";
+  for (const std::string& s : b.segment_names) {
+    if (q == "orientation") out << fmt::format(",{0}_qw,{0}_qx,{0}_qy,{0}_qz", s);
+    else out << fmt::format(",{0}_x,{0}_y,{0}_z", s);
+  }
+  out << "\n";
+  for (int k = 0; k < b.sample_count(); ++k) {
+    out << fmt::format("{:.6f}", b.t[static_cast<std::size_t>(k)].seconds());
+    for (int s = 0; s < b.segment_count(); ++s) {
+      const std::size_t i = b.index(k, s);
+      if (q == "orientation") {
+        out << fmt::format(",{:.9f},{:.9f},{:.9f},{:.9f}", b.q_GB[i].w(), b.q_GB[i].x(), b.q_GB[i].y(), b.q_GB[i].z());
+        continue;
+      }
+      const Eigen::Vector3d& v = q == "position"       ? b.p_G[i]
+                                 : q == "velocity"     ? b.v_G[i]
+                                 : q == "acceleration" ? b.a_G[i]
+                                 : q == "angular_velocity" ? b.w_G[i]
+                                                       : b.dw_G[i];
+      out << fmt::format(",{:.6f},{:.6f},{:.6f}", v.x(), v.y(), v.z());
+    }
+    out << "\n";
+  }
+}
+
+}  // namespace
+
+int run_process(const ProcessCliOptions& o) {
+  body::ProcessOptions options;
+  options.model_path = o.model_path;
+  if (!o.config_path.empty()) {
+    const YAML::Node root = config::load_file(o.config_path);
+    for (auto it = root.begin(); it != root.end(); ++it) {
+      const std::string key = it->first.as<std::string>();
+      if (key == "body") {
+        body::body_filter_schema().load(it->second, options.filter, o.config_path, "body");
+      } else if (key == "calibration") {
+        body::calibration_schema().load(it->second, options.calibration, o.config_path, "calibration");
+      } else if (key == "contacts") {
+        options.contacts = body::load_contact_config(it->second, o.config_path, "contacts");
+      } else {
+        const std::vector<std::string> keys = {"body", "calibration", "contacts"};
+        const std::string near = config::closest_match(key, keys);
+        throw config::ConfigError(o.config_path, it->first.Mark().line + 1, it->first.Mark().column + 1, key,
+                                  fmt::format("unknown section{} (sections: body, calibration, contacts)",
+                                              near.empty() ? "" : fmt::format("; did you mean '{}'?", near)));
+      }
+    }
+  }
+  if (!o.covariance.empty()) options.filter.covariance = o.covariance;
+  ProgressBar::Options po;
+  po.mode = o.quiet ? ProgressBar::Mode::kOff : ProgressBar::Mode::kAuto;
+  std::unique_ptr<ProgressBar> bar;
+  const body::ProcessResult r = body::process_recording(o.recording, options, [&](double done, double total) {
+    if (!bar) bar = std::make_unique<ProgressBar>("process", total, "s", po);
+    bar->update(done);
+    const double wall = bar->elapsed_s();
+    if (wall > 0.05) bar->set_suffix(fmt::format("{:.0f} x real time", done / wall));
+  });
+  if (bar) bar->finish();
+  const fs::path dir(o.out_dir);
+  fs::create_directories(dir);
+  io::write_body_kinematics((dir / "results.ktr").string(), r.body, io::RecordingKind::kRecording);
+  for (const char* q : {"orientation", "position", "velocity", "acceleration", "angular_velocity",
+                        "angular_acceleration"}) {
+    write_segment_csv(dir / fmt::format("segment_{}.csv", q), r.body, q);
+  }
+  {
+    std::ofstream out(dir / "joint_angles.csv");
+    const model::SkeletonModel model = model::SkeletonModel::load(
+        o.model_path.empty() ? model::default_model_path(r.body.model) : o.model_path, r.body.body);
+    out << "t";
+    for (const model::Joint& j : model.joints()) {
+      if (j.type == model::JointType::kFixed) continue;
+      for (int d = 0; d < 3; ++d) out << "," << j.name << "_" << (r.joint_angles.empty() ? "" : r.joint_angles[0][&j - &model.joints()[0]].names[static_cast<std::size_t>(d)]);
+    }
+    out << "\n";
+    for (std::size_t k = 0; k < r.joint_angles.size(); ++k) {
+      out << fmt::format("{:.6f}", r.body.t[k].seconds());
+      for (std::size_t j = 0; j < model.joints().size(); ++j) {
+        if (model.joints()[j].type == model::JointType::kFixed) continue;
+        for (int d = 0; d < 3; ++d) out << fmt::format(",{:.4f}", r.joint_angles[k][j].rad[static_cast<std::size_t>(d)] * kDeg);
+      }
+      out << "\n";
+    }
+  }
+  {
+    std::ofstream out(dir / "centre_of_mass.csv");
+    out << "t,p_x,p_y,p_z,v_x,v_y,v_z,a_x,a_y,a_z\n";
+    for (int k = 0; k < r.body.sample_count(); ++k) {
+      const auto& p = r.body.com_p_G[static_cast<std::size_t>(k)];
+      const auto& v = r.body.com_v_G[static_cast<std::size_t>(k)];
+      const auto& a = r.body.com_a_G[static_cast<std::size_t>(k)];
+      out << fmt::format("{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n",
+                         r.body.t[static_cast<std::size_t>(k)].seconds(), p.x(), p.y(), p.z(), v.x(), v.y(), v.z(),
+                         a.x(), a.y(), a.z());
+    }
+  }
+  {
+    std::ofstream out(dir / "contacts.csv");
+    out << "t";
+    for (const std::string& c : r.body.contact_names) out << "," << c;
+    out << "\n";
+    for (int k = 0; k < r.body.sample_count(); ++k) {
+      out << fmt::format("{:.6f}", r.body.t[static_cast<std::size_t>(k)].seconds());
+      for (std::size_t c = 0; c < r.body.contact_names.size(); ++c) {
+        out << "," << static_cast<int>(r.body.contacts[static_cast<std::size_t>(k) * r.body.contact_names.size() + c]);
+      }
+      out << "\n";
+    }
+  }
+  // Summary.
+  nlohmann::json summary = {
+      {"recording", o.recording},
+      {"frames", r.body.sample_count()},
+      {"frame_rate_hz", r.frame_rate_hz},
+      {"wall_s", r.wall_s},
+      {"realtime_factor", r.wall_s > 0 ? r.body.sample_count() / r.frame_rate_hz / r.wall_s : 0.0},
+      {"calibration", r.calibration.quality.to_json()},
+      {"filter",
+       {{"link_updates", r.counters.link_updates},
+        {"link_rejected", r.counters.link_rejected},
+        {"contact_updates", r.counters.contact_updates},
+        {"heading_updates", r.counters.heading_updates},
+        {"heading_gated", r.counters.heading_gated},
+        {"heading_disturbed", r.counters.heading_disturbed},
+        {"dropped_samples", r.counters.dropped_samples}}},
+      {"warnings", r.warnings},
+  };
+  for (const body::SensorReport& s : r.sensors) {
+    nlohmann::json periods = nlohmann::json::array();
+    for (const auto& [a, b] : s.disturbed_periods) periods.push_back({a, b});
+    summary["sensors"].push_back({{"name", s.name}, {"site", s.site}, {"samples", s.samples}, {"dropped", s.dropped},
+                                  {"mag_disturbed_frames", s.mag_disturbed}, {"mag_disturbed_periods", periods}});
+  }
+  std::ofstream(dir / "summary.json") << summary.dump(2) << "\n";
+  std::ofstream(dir / "calibration.txt") << r.calibration.quality.text();
+
+  fmt::print("processed {}: {} frames at {:g} Hz ({:.1f} s) in {:.2f} s ({:.0f} x real time)\n", o.recording,
+             r.body.sample_count(), r.frame_rate_hz, r.body.sample_count() / r.frame_rate_hz, r.wall_s,
+             summary["realtime_factor"].get<double>());
+  fmt::print("calibration: {} ({} pose, heading {:.1f} deg, {} sensors{})\n", r.calibration.quality.grade,
+             r.calibration.quality.pose, r.calibration.heading * kDeg, r.sensors.size(),
+             r.calibration.magnetometer ? ", 9D" : ", 6D");
+  for (const std::string& why : r.calibration.quality.reasons) fmt::print("  {}\n", why);
+  fmt::print("filter: {} joint updates ({} rejected), {} contact updates, {} heading updates ({} gated, {} disturbed)\n",
+             r.counters.link_updates, r.counters.link_rejected, r.counters.contact_updates, r.counters.heading_updates,
+             r.counters.heading_gated, r.counters.heading_disturbed);
+  fmt::print("contacts:\n{}", r.contacts.brief([&] {
+    std::vector<body::ContactSite> sites;
+    return sites;
+  }()));
+  for (const body::SensorReport& s : r.sensors) {
+    if (s.dropped > 0 || !s.disturbed_periods.empty()) {
+      fmt::print("  {}: {} dropped frames, {} magnetically disturbed periods\n", s.name, s.dropped,
+                 s.disturbed_periods.size());
+    }
+  }
+  for (const std::string& w : r.warnings) spdlog::warn("{}", w);
+  fmt::print("wrote {}/results.ktr, segment_*.csv, joint_angles.csv, centre_of_mass.csv, contacts.csv, summary.json, "
+             "calibration.txt\n", o.out_dir);
+  return 0;
+}
+
+}  // namespace kt::app

@@ -1,0 +1,838 @@
+#include "engine/body/calibration.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+
+#include "engine/ahrs/ahrs.h"
+#include "engine/ahrs/ahrs_params_schema.h"
+#include "engine/math/so3.h"
+#include "io/body_kinematics.h"
+
+namespace kt::body {
+
+namespace {
+
+using Eigen::Matrix3d;
+using Eigen::Matrix4d;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180.0;
+const Vector3d kUp_G = Vector3d::UnitZ();
+
+double wrap_pi(double a) {
+  a = std::remainder(a, 2.0 * kPi);
+  return a <= -kPi ? a + 2.0 * kPi : a;
+}
+
+Quaterniond rot_z(double a) { return Quaterniond(Eigen::AngleAxisd(a, Vector3d::UnitZ())); }
+
+// Tukey's biweight: 1 at 0, 0 beyond c.
+double tukey(double e, double c) {
+  const double u = e / c;
+  return std::abs(u) < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
+}
+
+int grade_rank(const std::string& g) { return g == "poor" ? 2 : g == "acceptable" ? 1 : 0; }
+void downgrade(std::string& grade, const char* to) {
+  if (grade_rank(to) > grade_rank(grade)) grade = to;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------------------
+// Parameters
+
+const config::Schema<CalibrationParams>& calibration_schema() {
+  using P = CalibrationParams;
+  static const config::Schema<CalibrationParams> schema =
+      config::Schema<CalibrationParams>("Sensor-to-segment calibration")
+          .add("phase", &P::phase, "calibration phase: auto (the first npose or tpose phase), npose or tpose",
+               {"auto", "npose", "tpose"})
+          .add("still_window_s", &P::still_window_s, "s", "the pose's last seconds that are averaged", {0.1, 60.0})
+          .add("still_gyr_good", &P::still_gyr_good, "rad/s", "bias-free gyro RMS in the window for a good grade",
+               {1e-4, 10.0})
+          .add("still_gyr_poor", &P::still_gyr_poor, "rad/s",
+               "gyro RMS above this: the sensor moved (poor; no heading from it)", {1e-4, 10.0})
+          .add("still_acc_good", &P::still_acc_good, "m/s^2", "accelerometer std in the window for a good grade",
+               {1e-4, 50.0})
+          .add("still_acc_poor", &P::still_acc_poor, "m/s^2", "accelerometer std above this is poor", {1e-4, 50.0})
+          .add("gravity_warn_deg", &P::gravity_warn_deg, "deg",
+               "measured gravity against the nominal mounting's: acceptable above this", {0.0, 180.0})
+          .add("gravity_poor_deg", &P::gravity_poor_deg, "deg",
+               "the same: poor above this (upside down or on the wrong segment)", {0.0, 180.0})
+          .add("heading_sigma_tilt_deg", &P::heading_sigma_tilt_deg, "deg",
+               "tilt floor of the heading weights 1 / (sigma^2 + tilt^2)", {0.01, 90.0})
+          .add("heading_max_tilt_deg", &P::heading_max_tilt_deg, "deg",
+               "sensors tilted more than this against their nominal mounting give no heading", {0.0, 180.0})
+          .add("heading_outlier_deg", &P::heading_outlier_deg, "deg",
+               "Tukey cut-off of the robust circular mean of the sensors' headings", {0.1, 180.0})
+          .add("heading_warn_deg", &P::heading_warn_deg, "deg", "a sensor's heading residual: acceptable above this",
+               {0.0, 180.0})
+          .add("heading_poor_deg", &P::heading_poor_deg, "deg", "a sensor's heading residual: poor above this",
+               {0.0, 180.0})
+          .add("heading_spread_warn_deg", &P::heading_spread_warn_deg, "deg",
+               "weighted RMS of the heading residuals: acceptable above this", {0.0, 180.0})
+          .add("mag_norm_tolerance", &P::mag_norm_tolerance, "relative",
+               "field magnitude against the median of the sensors: acceptable above this, poor above 4x",
+               {1e-4, 10.0})
+          .add("mag_dip_tolerance_deg", &P::mag_dip_tolerance_deg, "deg",
+               "field dip against the median of the sensors: acceptable above this, poor above 4x", {0.01, 90.0})
+          .add("forearm_min_rate", &P::forearm_min_rate, "rad/s",
+               "functional forearm axis: RMS relative rate along the axis needed", {0.0, 100.0})
+          .add("forearm_min_dominance", &P::forearm_min_dominance, "ratio",
+               "functional forearm axis: share of the relative-rate energy along the axis needed", {0.34, 1.0})
+          .add("forearm_max_correction_deg", &P::forearm_max_correction_deg, "deg",
+               "functional forearm axis: a larger correction is refused", {0.0, 180.0});
+  return schema;
+}
+
+std::string validate(const CalibrationParams& p) {
+  if (std::string e = calibration_schema().validate(p); !e.empty()) return e;
+  if (p.still_gyr_poor < p.still_gyr_good) return "still_gyr_poor: must be >= still_gyr_good";
+  if (p.still_acc_poor < p.still_acc_good) return "still_acc_poor: must be >= still_acc_good";
+  if (p.gravity_poor_deg < p.gravity_warn_deg) return "gravity_poor_deg: must be >= gravity_warn_deg";
+  if (p.heading_poor_deg < p.heading_warn_deg) return "heading_poor_deg: must be >= heading_warn_deg";
+  return "";
+}
+
+std::string_view to_string(CalibrationPose pose) { return pose == CalibrationPose::kTPose ? "tpose" : "npose"; }
+
+std::optional<CalibrationPose> parse_calibration_pose(std::string_view text) {
+  if (text == "npose") return CalibrationPose::kNPose;
+  if (text == "tpose") return CalibrationPose::kTPose;
+  return std::nullopt;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Pose, window, mean
+
+std::vector<Quaterniond> pose_orientations(const model::SkeletonModel& model, CalibrationPose pose,
+                                           double heading_rad) {
+  model::ReferencePose rp = model::reference_pose(model, heading_rad);
+  if (pose == CalibrationPose::kTPose) {
+    // The T-pose of sim/session_truth.cpp: the upper arms abducted about their X (forward) axes.
+    for (const auto& [name, angle] : {std::pair{"RightUpperArm", -0.5 * kPi}, std::pair{"LeftUpperArm", 0.5 * kPi}}) {
+      const std::optional<model::SegmentIndex> seg = model.find_segment(name);
+      if (!seg) {
+        throw std::invalid_argument(
+            fmt::format("calibration: a tpose needs the segment {}, which model {} lacks", name, model.name()));
+      }
+      Quaterniond& q = rp.q_parent_child[seg->slot()];
+      q = (q * Quaterniond(Eigen::AngleAxisd(angle, Vector3d::UnitX()))).normalized();
+    }
+  }
+  model::PoseData data(model);
+  model::forward_kinematics(model, rp.p_G_root, rp.q_parent_child, data);
+  return data.q_GB;
+}
+
+CalibrationWindow find_calibration_window(const std::vector<io::RecordingEvent>& events, std::string_view phase) {
+  if (phase != "auto" && !parse_calibration_pose(phase)) {
+    throw CalibrationError(fmt::format("calibration.phase: unknown pose '{}' (auto, npose or tpose)", phase));
+  }
+  const std::vector<io::Phase> phases = io::pair_phases(events);
+  std::vector<std::string> seen;
+  for (const io::Phase& p : phases) {
+    seen.push_back(p.label);
+    const bool wanted = phase == "auto" ? parse_calibration_pose(p.label).has_value() : p.label == phase;
+    if (!wanted) continue;
+    if (!p.end.is_valid()) {
+      throw CalibrationError(fmt::format("calibration: the {} phase starting at {:.3f} s was never closed "
+                                         "(no phase_end event)", p.label, p.start.seconds()));
+    }
+    if (!(p.start < p.end)) {
+      throw CalibrationError(fmt::format("calibration: the {} phase at {:.3f} s is empty", p.label,
+                                         p.start.seconds()));
+    }
+    return {*parse_calibration_pose(p.label), p.start, p.end};
+  }
+  std::string list;
+  for (const std::string& s : seen) list += (list.empty() ? "" : ", ") + s;
+  throw CalibrationError(fmt::format(
+      "calibration: the recording has no {} calibration phase (phases found: {}); mark one (phase events npose or "
+      "tpose) or give the calibration window explicitly",
+      phase == "auto" ? "npose or tpose" : std::string(phase), list.empty() ? "none" : list));
+}
+
+Quaterniond chordal_mean(std::span<const Quaterniond> q) {
+  Matrix4d M = Matrix4d::Zero();
+  int n = 0;
+  for (const Quaterniond& qi : q) {
+    if (!qi.coeffs().allFinite() || qi.norm() == 0.0) continue;
+    const Eigen::Vector4d v = math::to_wxyz(qi.normalized());
+    M += v * v.transpose();
+    ++n;
+  }
+  if (n == 0) return Quaterniond::Identity();
+  const Eigen::SelfAdjointEigenSolver<Matrix4d> es(M);
+  const Eigen::Vector4d v = es.eigenvectors().col(3);  // eigenvalues ascending
+  return math::canonical(Quaterniond(v(0), v(1), v(2), v(3)));
+}
+
+std::vector<model::DimensionValue> dimension_report(const model::SkeletonModel& model) { return model.dimensions(); }
+
+model::SkeletonModel model_for_recording(const io::RecordingHeader& header, const std::string& model_path) {
+  return model::SkeletonModel::load(model_path, io::body_dimensions_from_json(header.body, "recording header body"));
+}
+
+std::vector<SensorAlignment> CalibrationResult::alignments() const {
+  std::vector<SensorAlignment> out;
+  for (const SensorCalibration& s : sensors) {
+    if (s.calibrated) out.push_back(s.alignment);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Pose calibration
+
+namespace {
+
+// What the still window gives for one sensor.
+struct WindowStats {
+  int n = 0;
+  std::vector<Quaterniond> q;
+  Vector3d f_mean = Vector3d::Zero();
+  double gyr_rms = 0.0;  // rad/s, BlockSpread of w_S
+  double acc_std = 0.0;  // m/s^2, BlockSpread of f_S
+  Vector3d m_mean = Vector3d::Zero();
+  int n_mag = 0;
+  Vector3d gyr_bias = Vector3d::Zero();  // the AHRS's at the window's end
+  Vector3d gyr_mean = Vector3d::Zero();
+  Vector3d mag_bias = Vector3d::Zero();  // the AHRS's hard-iron estimate at the window's end (input unit)
+  int n_mag_disturbed = 0;
+};
+
+bool stream_has_mag(std::span<const ImuSample> s, Timestamp from, Timestamp to) {
+  for (const ImuSample& x : s) {
+    if (x.t < from) continue;
+    if (x.t > to) break;
+    if (x.has_mag && x.m_S.allFinite() && x.m_S.norm() > 0.0) return true;
+  }
+  return false;
+}
+
+// The spread of the 0.1 s block means of a vector signal about their mean: movement below about 5 Hz, with white
+// sensor noise reduced by the block averaging (so that the numbers do not depend on the sample rate).
+class BlockSpread {
+ public:
+  void add(Timestamp t, const Vector3d& v) {
+    const std::int64_t block = t.ns / kBlockNs;
+    if (n_ > 0 && block != block_) flush();
+    block_ = block;
+    sum_ += v;
+    ++n_;
+  }
+  // sqrt(trace(covariance of the block means)); 0 with fewer than two blocks.
+  double value() {
+    if (n_ > 0) flush();
+    if (blocks_ < 2) return 0.0;
+    const Vector3d mean = means_sum_ / blocks_;
+    return std::sqrt(std::max(0.0, (means_sq_ / blocks_ - mean * mean.transpose()).trace()));
+  }
+
+ private:
+  static constexpr std::int64_t kBlockNs = 100'000'000;  // 0.1 s
+  void flush() {
+    const Vector3d m = sum_ / n_;
+    means_sum_ += m;
+    means_sq_ += m * m.transpose();
+    ++blocks_;
+    sum_.setZero();
+    n_ = 0;
+  }
+  std::int64_t block_ = 0;
+  Vector3d sum_ = Vector3d::Zero(), means_sum_ = Vector3d::Zero();
+  Matrix3d means_sq_ = Matrix3d::Zero();
+  int n_ = 0, blocks_ = 0;
+};
+
+WindowStats run_window(std::span<const ImuSample> samples, Timestamp still_start, Timestamp end,
+                       const ahrs::AhrsParams& params, bool use_mag) {
+  ahrs::Ahrs engine(params, use_mag);
+  WindowStats w;
+  Vector3d f_sum = Vector3d::Zero(), w_sum = Vector3d::Zero();
+  BlockSpread gyr_spread, acc_spread;
+  for (const ImuSample& s : samples) {
+    if (s.t > end) break;
+    const ahrs::AhrsOutput o = engine.update(s);
+    if (s.t < still_start || !o.initialised()) continue;
+    if ((o.flags & (ahrs::kFlagTimeBackwards | ahrs::kFlagGyrInvalid | ahrs::kFlagAccInvalid)) != 0) continue;
+    if (!s.w_S.allFinite() || !s.f_S.allFinite() || !o.q_GS.coeffs().allFinite()) continue;
+    w.q.push_back(o.q_GS);
+    f_sum += s.f_S;
+    w_sum += s.w_S;
+    gyr_spread.add(s.t, s.w_S);
+    acc_spread.add(s.t, s.f_S);
+    if (use_mag && s.has_mag && s.m_S.allFinite()) {
+      w.m_mean += s.m_S;
+      ++w.n_mag;
+      if (o.mag_disturbed()) ++w.n_mag_disturbed;
+    }
+    w.gyr_bias = o.gyr_bias;
+    w.mag_bias = o.mag_bias;
+    ++w.n;
+  }
+  if (w.n > 0) {
+    w.f_mean = f_sum / w.n;
+    w.gyr_mean = w_sum / w.n;
+    w.gyr_rms = gyr_spread.value();
+    w.acc_std = acc_spread.value();
+  }
+  if (w.n_mag > 0) w.m_mean /= w.n_mag;
+  return w;
+}
+
+// Robust weighted circular mean (see the header): returns psi and fills the final weights.
+double robust_heading(const std::vector<double>& psi, const std::vector<double>& w0, double c,
+                      std::vector<double>& w) {
+  const std::size_t n = psi.size();
+  w.assign(n, 0.0);
+  int best = -1;
+  double best_support = -1.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (w0[i] <= 0.0) continue;
+    double support = 0.0;
+    for (std::size_t j = 0; j < n; ++j) support += w0[j] * tukey(wrap_pi(psi[j] - psi[i]), c);
+    if (support > best_support) best_support = support, best = static_cast<int>(i);
+  }
+  if (best < 0) return 0.0;
+  double h = psi[static_cast<std::size_t>(best)];
+  for (int it = 0; it < 50; ++it) {
+    double s = 0.0, co = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      w[i] = w0[i] * tukey(wrap_pi(psi[i] - h), c);
+      s += w[i] * std::sin(psi[i]);
+      co += w[i] * std::cos(psi[i]);
+    }
+    if (s == 0.0 && co == 0.0) break;
+    const double next = std::atan2(s, co);
+    const double step = std::abs(wrap_pi(next - h));
+    h = next;
+    if (step < 1e-12) break;
+  }
+  for (std::size_t i = 0; i < n; ++i) w[i] = w0[i] * tukey(wrap_pi(psi[i] - h), c);
+  return h;
+}
+
+}  // namespace
+
+CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<const SensorInput> sensors,
+                                 const CalibrationWindow& window, const CalibrationParams& params,
+                                 const ahrs::AhrsParams& ahrs_params) {
+  if (const std::string e = validate(params); !e.empty()) throw std::invalid_argument("calibration." + e);
+  if (!window.start.is_valid() || !window.end.is_valid() || !(window.start < window.end)) {
+    throw CalibrationError("calibration: the calibration window is invalid or empty");
+  }
+  const Timestamp still_start =
+      std::max(window.start, window.end - duration_from_seconds(params.still_window_s));
+
+  CalibrationResult result;
+  result.window = window;
+  CalibrationQuality& quality = result.quality;
+  quality.pose = std::string(to_string(window.pose));
+  quality.window_start_s = still_start.seconds();
+  quality.window_end_s = window.end.seconds();
+  quality.dimensions = dimension_report(model);
+
+  // Which inputs are usable (a known site), and 9D or 6D.
+  struct Entry {
+    const SensorInput* in;
+    model::SensorSiteIndex site;
+  };
+  std::vector<Entry> entries;
+  for (const SensorInput& s : sensors) {
+    const std::optional<model::SensorSiteIndex> site = model.find_sensor_site(s.site);
+    if (!site) {
+      quality.missing.push_back(s.name);
+      quality.reasons.push_back(fmt::format("{}: site '{}' is not a sensor site of model {}; not calibrated", s.name,
+                                            s.site, model.name()));
+      downgrade(quality.grade, "poor");
+      continue;
+    }
+    entries.push_back({&s, *site});
+  }
+  if (entries.empty()) {
+    throw CalibrationError(fmt::format("calibration: none of the {} sensors is on a sensor site of model {}",
+                                       sensors.size(), model.name()));
+  }
+  bool all_mag = ahrs_params.mode != "6d";
+  for (const Entry& e : entries) all_mag = all_mag && stream_has_mag(e.in->samples, still_start, window.end);
+  if (ahrs_params.mode == "9d" && !all_mag) {
+    throw CalibrationError("calibration: ahrs.mode is 9d but not every sensor has magnetometer data in the pose");
+  }
+  result.magnetometer = all_mag;
+  quality.magnetometer = all_mag;
+  if (!all_mag) {
+    quality.notes.push_back("6D (no magnetometer on every sensor): the subject's heading is arbitrary but common; "
+                            "each sensor's rotation about the vertical is its nominal mounting's");
+  }
+
+  const std::vector<Quaterniond> q_GB_pose0 = pose_orientations(model, window.pose, 0.0);
+  const std::size_t n = entries.size();
+  std::vector<WindowStats> stats(n);
+  std::vector<double> psi_i(n, 0.0), w0(n, 0.0);
+  std::vector<Quaterniond> q_GS(n, Quaterniond::Identity());
+  for (std::size_t i = 0; i < n; ++i) {
+    const Entry& e = entries[i];
+    const model::SensorSite& site = model.sensor_site(e.site);
+    SensorQuality sq;
+    sq.name = e.in->name;
+    sq.site = e.in->site;
+    sq.has_mag = all_mag;
+    WindowStats& w = stats[i];
+    w = run_window(e.in->samples, still_start, window.end, ahrs_params, all_mag);
+    sq.samples = w.n;
+    sq.present = w.n >= 2;
+    SensorCalibration sc;
+    sc.alignment = {e.in->name, e.in->site, site.segment, site.q_BS_nominal, site.p_B};
+    if (!sq.present) {
+      quality.missing.push_back(sq.name);
+      sq.grade = "poor";
+      sq.reasons.push_back(fmt::format("{}: no valid samples in the pose window {:.2f}-{:.2f} s; nominal alignment "
+                                       "kept", sq.name, still_start.seconds(), window.end.seconds()));
+      quality.sensors.push_back(std::move(sq));
+      result.sensors.push_back(std::move(sc));
+      continue;
+    }
+    sq.gyr_rms = w.gyr_rms;
+    sq.acc_std = w.acc_std;
+    sq.acc_norm = w.f_mean.norm();
+    const bool still = sq.gyr_rms <= params.still_gyr_poor && sq.acc_std <= params.still_acc_poor;
+    // At rest the window's mean rate is the gyro bias (better than the AHRS's, which may not have converged yet).
+    sc.gyr_bias_S = still ? w.gyr_mean : w.gyr_bias;
+
+    // Mean orientation. At rest the mean accelerometer is gravity: the inclination comes from it; in 9D with a
+    // field the AHRS judged undisturbed in most of the window, the heading comes from the mean field (hard iron
+    // removed) by TRIAD, as the AHRS initialises; otherwise the AHRS's heading stays (a disturbed field is bridged
+    // by its gyro integration; in 6D it is arbitrary anyway).
+    Quaterniond q = chordal_mean(w.q);
+    const bool acc_usable = sq.acc_norm > 0.5 * ahrs_params.gravity && sq.acc_norm < 1.5 * ahrs_params.gravity &&
+                            sq.acc_std <= params.still_acc_poor;
+    bool triad = false;
+    if (acc_usable && all_mag && w.n_mag > 0 && 2 * w.n_mag_disturbed < w.n_mag) {
+      const Vector3d up = w.f_mean.normalized(), m = w.m_mean - w.mag_bias;
+      const Vector3d north = m - m.dot(up) * up;
+      if (north.norm() > 0.05 * m.norm()) {
+        Matrix3d R_GS;
+        R_GS.row(0) = north.normalized().transpose();
+        R_GS.row(1) = up.cross(north.normalized()).transpose();
+        R_GS.row(2) = up.transpose();
+        q = math::canonical(Quaterniond(R_GS));
+        triad = true;
+      }
+    }
+    if (acc_usable && !triad) q = (math::from_two_vectors(q * w.f_mean, kUp_G) * q).normalized();
+    q_GS[i] = q;
+
+    // Gravity check against the nominal mounting.
+    const Vector3d up_S_meas = sq.acc_norm > 0.0 ? Vector3d(w.f_mean / sq.acc_norm) : Vector3d::Zero();
+    const Quaterniond& q_GB0 = q_GB_pose0[site.segment.slot()];
+    const Vector3d up_S_pred = site.q_BS_nominal.conjugate() * (q_GB0.conjugate() * kUp_G);
+    sq.gravity_angle = std::acos(std::clamp(up_S_meas.dot(up_S_pred), -1.0, 1.0));
+
+    // Heading prior from the nominal mounting: D = q_GS q_BS_nominal^-1 q_GB_pose(0)^-1 = Rz(psi_i) Incl.
+    const Quaterniond D = q * site.q_BS_nominal.conjugate() * q_GB0.conjugate();
+    const math::HeadingInclination hi = math::split_heading_inclination(D);
+    psi_i[i] = hi.heading;
+    sq.heading = hi.heading;
+    const double st = params.heading_sigma_tilt_deg * kDeg;
+    w0[i] = (still && hi.inclination <= params.heading_max_tilt_deg * kDeg)
+                ? 1.0 / (st * st + hi.inclination * hi.inclination)
+                : 0.0;
+
+    if (w.n_mag > 0) {
+      sq.mag_norm = w.m_mean.norm();
+      if (sq.mag_norm > 0.0 && up_S_meas.norm() > 0.0) {
+        sq.mag_dip = std::asin(std::clamp(-(w.m_mean / sq.mag_norm).dot(up_S_meas), -1.0, 1.0));
+      }
+    }
+    sc.calibrated = true;
+    quality.sensors.push_back(std::move(sq));
+    result.sensors.push_back(std::move(sc));
+  }
+
+  // The heading psi.
+  std::vector<double> w(n, 0.0);
+  double psi = 0.0;
+  bool any_weight = std::any_of(w0.begin(), w0.end(), [](double x) { return x > 0.0; });
+  std::vector<double> offset(n, 0.0);
+  if (all_mag) {
+    if (any_weight) {
+      psi = robust_heading(psi_i, w0, params.heading_outlier_deg * kDeg, w);
+    } else {
+      // No sensor agrees with its nominal mounting: equal weights over the present sensors.
+      double s = 0.0, c = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!result.sensors[i].calibrated) continue;
+        s += std::sin(psi_i[i]);
+        c += std::cos(psi_i[i]);
+      }
+      psi = std::atan2(s, c);
+    }
+  } else {
+    // 6D: the common frame is the reference sensor's AHRS frame (the root segment's sensor, else the heaviest).
+    int ref = -1;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (w0[i] <= 0.0) continue;
+      const bool root = model.sensor_site(entries[i].site).segment == model::SegmentIndex(0);
+      if (root) {
+        ref = static_cast<int>(i);
+        break;
+      }
+      if (ref < 0 || w0[i] > w0[static_cast<std::size_t>(ref)]) ref = static_cast<int>(i);
+    }
+    if (ref < 0) {
+      for (std::size_t i = 0; i < n && ref < 0; ++i) {
+        if (result.sensors[i].calibrated) ref = static_cast<int>(i);
+      }
+    }
+    if (ref >= 0) psi = psi_i[static_cast<std::size_t>(ref)];
+    for (std::size_t i = 0; i < n; ++i) {
+      offset[i] = wrap_pi(psi - psi_i[i]);
+      w[i] = w0[i];
+    }
+  }
+  result.heading = psi;
+  quality.heading = psi;
+
+  // Alignments: q_BS = q_GB_pose(psi)^-1 Rz(d_i) q_GS.
+  const std::vector<Quaterniond> q_GB_pose = pose_orientations(model, window.pose, psi);
+  double sw = 0.0, swe2 = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    SensorCalibration& sc = result.sensors[i];
+    SensorQuality& sq = quality.sensors[i];
+    if (!sc.calibrated) continue;
+    sc.heading_offset = offset[i];
+    sc.q_GS_pose = math::canonical(rot_z(offset[i]) * q_GS[i]);
+    sc.alignment.q_BS = math::canonical(q_GB_pose[sc.alignment.segment.slot()].conjugate() * sc.q_GS_pose);
+    sq.heading_weight = w[i];
+    sq.heading_residual = all_mag ? wrap_pi(psi_i[i] - psi) : 0.0;
+    if (w[i] > 0.0) {
+      sw += w[i];
+      swe2 += w[i] * sq.heading_residual * sq.heading_residual;
+      ++quality.heading_sensors;
+    }
+  }
+  quality.heading_spread = sw > 0.0 ? std::sqrt(swe2 / sw) : 0.0;
+  double wmax = 0.0;
+  for (const SensorQuality& sq : quality.sensors) wmax = std::max(wmax, sq.heading_weight);
+  for (SensorQuality& sq : quality.sensors) sq.heading_weight = wmax > 0.0 ? sq.heading_weight / wmax : 0.0;
+
+  // Magnetic consistency across sensors.
+  if (all_mag) {
+    std::vector<double> norms, dips;
+    for (const SensorQuality& sq : quality.sensors) {
+      if (sq.present && sq.mag_norm > 0.0) norms.push_back(sq.mag_norm), dips.push_back(sq.mag_dip);
+    }
+    quality.mag_norm_median = median(norms);
+    const double dip_median = median(dips);
+    for (SensorQuality& sq : quality.sensors) {
+      if (!sq.present || sq.mag_norm <= 0.0 || quality.mag_norm_median <= 0.0) continue;
+      sq.mag_norm_ratio = sq.mag_norm / quality.mag_norm_median;
+      sq.mag_dip_deviation = sq.mag_dip - dip_median;
+    }
+  }
+
+  // Grades and reasons.
+  for (SensorQuality& sq : quality.sensors) {
+    if (!sq.present) continue;
+    const auto flag = [&](const char* level, std::string why) {
+      downgrade(sq.grade, level);
+      sq.reasons.push_back(sq.name + ": " + std::move(why));
+    };
+    if (sq.gyr_rms > params.still_gyr_poor) {
+      flag("poor", fmt::format("moved during the pose (gyro RMS {:.1f} deg/s)", sq.gyr_rms / kDeg));
+    } else if (sq.gyr_rms > params.still_gyr_good) {
+      flag("acceptable", fmt::format("not quite still (gyro RMS {:.1f} deg/s)", sq.gyr_rms / kDeg));
+    }
+    if (sq.acc_std > params.still_acc_poor) {
+      flag("poor", fmt::format("accelerometer unsteady in the pose (std {:.2f} m/s^2)", sq.acc_std));
+    } else if (sq.acc_std > params.still_acc_good) {
+      flag("acceptable", fmt::format("accelerometer not quite steady (std {:.2f} m/s^2)", sq.acc_std));
+    }
+    const double g_deg = sq.gravity_angle / kDeg;
+    if (g_deg > params.gravity_poor_deg) {
+      flag("poor", fmt::format("measured gravity is {:.0f} deg from where the nominal mounting puts it: mounted "
+                               "upside down or rotated, on the wrong segment, or the segment not in the {}",
+                               g_deg, quality.pose));
+    } else if (g_deg > params.gravity_warn_deg) {
+      flag("acceptable", fmt::format("measured gravity is {:.0f} deg from the nominal mounting's (strap rotated or "
+                                     "the segment not quite in the {})", g_deg, quality.pose));
+    }
+    if (all_mag) {
+      const double h_deg = std::abs(sq.heading_residual) / kDeg;
+      if (h_deg > params.heading_poor_deg) {
+        flag("poor", fmt::format("its heading is {:.0f} deg from the body's: mounted rotated or facing backwards, or "
+                                 "on the wrong segment", h_deg));
+      } else if (h_deg > params.heading_warn_deg) {
+        flag("acceptable", fmt::format("its heading is {:.0f} deg from the body's (strap rotated about the skin "
+                                       "normal, or the segment turned in the pose)", h_deg));
+      }
+      const double dn = std::abs(sq.mag_norm_ratio - 1.0);
+      if (dn > 4.0 * params.mag_norm_tolerance) {
+        flag("poor", fmt::format("magnetic field magnitude {:.0f}% off the other sensors': disturbed or hard iron",
+                                 100.0 * (sq.mag_norm_ratio - 1.0)));
+      } else if (dn > params.mag_norm_tolerance) {
+        flag("acceptable", fmt::format("magnetic field magnitude {:.1f}% off the other sensors'",
+                                       100.0 * (sq.mag_norm_ratio - 1.0)));
+      }
+      const double dd = std::abs(sq.mag_dip_deviation) / kDeg;
+      if (dd > 4.0 * params.mag_dip_tolerance_deg) {
+        flag("poor", fmt::format("magnetic dip {:.1f} deg off the other sensors': disturbed field", dd));
+      } else if (dd > params.mag_dip_tolerance_deg) {
+        flag("acceptable", fmt::format("magnetic dip {:.1f} deg off the other sensors'", dd));
+      }
+    }
+  }
+  for (const SensorQuality& sq : quality.sensors) {
+    downgrade(quality.grade, sq.grade.c_str());
+    quality.reasons.insert(quality.reasons.end(), sq.reasons.begin(), sq.reasons.end());
+  }
+  if (quality.heading_sensors == 0) {
+    downgrade(quality.grade, "poor");
+    quality.reasons.push_back("no sensor agrees with its nominal mounting and was still: the subject's heading is "
+                              "unreliable");
+  } else if (all_mag && quality.heading_spread > params.heading_spread_warn_deg * kDeg) {
+    downgrade(quality.grade, "acceptable");
+    quality.reasons.push_back(fmt::format("the sensors' headings spread {:.1f} deg (RMS) around the body's",
+                                          quality.heading_spread / kDeg));
+  }
+  // Sites of the model's default set that the suit does not have: informative (any subset is allowed).
+  if (!model.default_sensor_set().empty()) {
+    std::string absent;
+    for (const model::SensorSiteIndex s : model.sensor_set(model.default_sensor_set())) {
+      const std::string& name = model.sensor_site(s).name;
+      const bool have = std::any_of(sensors.begin(), sensors.end(), [&](const SensorInput& x) { return x.site == name; });
+      if (!have) absent += (absent.empty() ? "" : ", ") + name;
+    }
+    if (!absent.empty()) {
+      quality.notes.push_back(fmt::format("not in the suit ({} set of {}): {}", model.default_sensor_set(),
+                                          model.name(), absent));
+    }
+  }
+  return result;
+}
+
+CalibrationResult calibrate_recording(const model::SkeletonModel& model, const io::RecordingContents& recording,
+                                      const CalibrationParams& params, const ahrs::AhrsParams& ahrs,
+                                      std::optional<CalibrationWindow> window) {
+  const CalibrationWindow w = window ? *window : find_calibration_window(recording.events, params.phase);
+  std::vector<SensorInput> inputs;
+  for (const io::ImuStreamSamples& s : recording.imu) {
+    inputs.push_back({s.stream.name, s.stream.site.empty() ? s.stream.name : s.stream.site,
+                      std::span<const ImuSample>(s.samples)});
+  }
+  if (inputs.empty()) throw CalibrationError("calibration: the recording has no imu stream");
+  return calibrate_pose(model, inputs, w, params, ahrs);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Report
+
+std::string CalibrationQuality::text() const {
+  std::ostringstream os;
+  os << fmt::format("Calibration quality: {} ({}, {}, still window {:.2f}-{:.2f} s)\n", grade, pose,
+                    magnetometer ? "9D" : "6D", window_start_s, window_end_s);
+  if (magnetometer) {
+    os << fmt::format("  heading {:.1f} deg from {} sensors, spread {:.1f} deg RMS; field median {:.2f}\n",
+                      heading / kDeg, heading_sensors, heading_spread / kDeg, mag_norm_median);
+  } else {
+    os << fmt::format("  heading {:.1f} deg (arbitrary, common: 6D) from {} sensors\n", heading / kDeg,
+                      heading_sensors);
+  }
+  os << fmt::format("  {:<16} {:>5} {:>8} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7}  {}\n", "sensor", "n", "gyr d/s",
+                    "acc std", "grav deg", "head deg", "weight", "|m| %", "dip deg", "grade");
+  for (const SensorQuality& s : sensors) {
+    if (!s.present) {
+      os << fmt::format("  {:<16} {:>5}  missing\n", s.name, s.samples);
+      continue;
+    }
+    os << fmt::format("  {:<16} {:>5} {:>8.2f} {:>8.3f} {:>8.1f} {:>8.1f} {:>6.2f} {:>7.1f} {:>7.1f}  {}\n", s.name,
+                      s.samples, s.gyr_rms / kDeg, s.acc_std, s.gravity_angle / kDeg, s.heading_residual / kDeg,
+                      s.heading_weight, s.has_mag ? 100.0 * (s.mag_norm_ratio - 1.0) : 0.0,
+                      s.has_mag ? s.mag_dip_deviation / kDeg : 0.0, s.grade);
+  }
+  for (const std::string& r : reasons) os << "  - " << r << "\n";
+  for (const std::string& r : notes) os << "  note: " << r << "\n";
+  if (!dimensions.empty()) {
+    std::string measured, regressed;
+    for (const model::DimensionValue& d : dimensions) {
+      if (d.measured_by.empty()) {
+        regressed += (regressed.empty() ? "" : ", ") + d.name;
+      } else {
+        measured += fmt::format("{}{} {:.3f} m ({})", measured.empty() ? "" : ", ", d.name, d.value, d.measured_by);
+      }
+    }
+    os << "  body dimensions measured: " << (measured.empty() ? "none" : measured) << "\n";
+    os << "  body dimensions regressed on height: " << (regressed.empty() ? "none" : regressed) << "\n";
+  }
+  return os.str();
+}
+
+nlohmann::json CalibrationQuality::to_json() const {
+  nlohmann::json j;
+  j["grade"] = grade;
+  j["reasons"] = reasons;
+  j["notes"] = notes;
+  j["pose"] = pose;
+  j["window_start_s"] = window_start_s;
+  j["window_end_s"] = window_end_s;
+  j["magnetometer"] = magnetometer;
+  j["mode"] = magnetometer ? "9d" : "6d";
+  j["heading_rad"] = heading;
+  j["heading_spread_rad"] = heading_spread;
+  j["heading_sensors"] = heading_sensors;
+  j["mag_norm_median"] = mag_norm_median;
+  j["missing"] = missing;
+  nlohmann::json list = nlohmann::json::array();
+  for (const SensorQuality& s : sensors) {
+    list.push_back({{"name", s.name},
+                    {"site", s.site},
+                    {"present", s.present},
+                    {"samples", s.samples},
+                    {"gyr_rms_radps", s.gyr_rms},
+                    {"acc_std_mps2", s.acc_std},
+                    {"acc_norm_mps2", s.acc_norm},
+                    {"gravity_angle_rad", s.gravity_angle},
+                    {"heading_rad", s.heading},
+                    {"heading_residual_rad", s.heading_residual},
+                    {"heading_weight", s.heading_weight},
+                    {"has_mag", s.has_mag},
+                    {"mag_norm", s.mag_norm},
+                    {"mag_norm_ratio", s.mag_norm_ratio},
+                    {"mag_dip_rad", s.mag_dip},
+                    {"mag_dip_deviation_rad", s.mag_dip_deviation},
+                    {"grade", s.grade},
+                    {"reasons", s.reasons}});
+  }
+  j["sensors"] = std::move(list);
+  nlohmann::json dims = nlohmann::json::array();
+  for (const model::DimensionValue& d : dimensions) {
+    dims.push_back({{"name", d.name}, {"value", d.value}, {"measured_by", d.measured_by},
+                    {"source", d.measured_by.empty() ? "regression" : "measured"}});
+  }
+  j["dimensions"] = std::move(dims);
+  return j;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Functional forearm axis
+
+namespace {
+
+struct Track {
+  Timestamp t;
+  Quaterniond q_GS;
+  Vector3d w_S;  // bias-corrected
+};
+
+std::vector<Track> track(std::span<const ImuSample> samples, Timestamp start, Timestamp end,
+                         const ahrs::AhrsParams& params, bool use_mag) {
+  ahrs::Ahrs engine(params, use_mag);
+  std::vector<Track> out;
+  for (const ImuSample& s : samples) {
+    if (s.t > end) break;
+    const ahrs::AhrsOutput o = engine.update(s);
+    if (s.t < start || !o.initialised() || !s.w_S.allFinite()) continue;
+    if ((o.flags & (ahrs::kFlagTimeBackwards | ahrs::kFlagGyrInvalid | ahrs::kFlagGap)) != 0) continue;
+    out.push_back({s.t, o.q_GS, s.w_S - o.gyr_bias});
+  }
+  return out;
+}
+
+double median_dt(const std::vector<Track>& tr) {
+  std::vector<double> dt;
+  for (std::size_t i = 1; i < tr.size(); ++i) dt.push_back((tr[i].t.ns - tr[i - 1].t.ns) * 1e-9);
+  return median(dt);
+}
+
+}  // namespace
+
+ForearmAxisResult calibrate_forearm_axis(std::span<const ImuSample> forearm, std::span<const ImuSample> upper_arm,
+                                         Timestamp start, Timestamp end, const Quaterniond& q_BS_forearm,
+                                         double relative_heading, const CalibrationParams& params,
+                                         const ahrs::AhrsParams& ahrs_params) {
+  ForearmAxisResult r;
+  r.q_BS = q_BS_forearm;
+  if (const std::string e = validate(params); !e.empty()) {
+    r.reason = "invalid parameters: calibration." + e;
+    return r;
+  }
+  if (!start.is_valid() || !end.is_valid() || !(start < end)) {
+    r.reason = "the window is invalid or empty";
+    return r;
+  }
+  const bool use_mag = ahrs_params.mode != "6d" && stream_has_mag(forearm, start, end) &&
+                       stream_has_mag(upper_arm, start, end);
+  if (ahrs_params.mode == "9d" && !use_mag) {
+    r.reason = "ahrs.mode is 9d but a sensor lacks magnetometer data in the window";
+    return r;
+  }
+  const std::vector<Track> f = track(forearm, start, end, ahrs_params, use_mag);
+  const std::vector<Track> u = track(upper_arm, start, end, ahrs_params, use_mag);
+  const double dt = std::min(median_dt(f), median_dt(u));
+  const std::int64_t tol = static_cast<std::int64_t>(0.5 * (dt > 0.0 ? dt : 0.01) * 1e9);
+  const Quaterniond q_rel = rot_z(relative_heading);  // Rz(d_u - d_f): upper arm's AHRS frame -> forearm's
+  Matrix3d M = Matrix3d::Zero();
+  std::size_t j = 0;
+  for (const Track& a : f) {
+    while (j < u.size() && u[j].t.ns < a.t.ns - tol) ++j;
+    if (j >= u.size()) break;
+    if (std::llabs(u[j].t.ns - a.t.ns) > tol) continue;
+    const Quaterniond q_SfSu = a.q_GS.conjugate() * q_rel * u[j].q_GS;
+    const Vector3d w_rel = a.w_S - q_SfSu * u[j].w_S;
+    if (!w_rel.allFinite()) continue;
+    M += w_rel * w_rel.transpose();
+    ++r.samples;
+  }
+  if (r.samples < 10) {
+    r.reason = fmt::format("only {} sample pairs of the two sensors in the window", r.samples);
+    return r;
+  }
+  const Eigen::SelfAdjointEigenSolver<Matrix3d> es(M);
+  const double trace = M.trace();
+  Vector3d a = es.eigenvectors().col(2).normalized();
+  const Vector3d y_S = q_BS_forearm.conjugate() * Vector3d::UnitY();
+  if (a.dot(y_S) < 0.0) a = -a;
+  r.axis_S = a;
+  r.dominance = trace > 0.0 ? es.eigenvalues()(2) / trace : 0.0;
+  r.rate_rms = std::sqrt(std::max(0.0, es.eigenvalues()(2)) / r.samples);
+  r.correction = std::acos(std::clamp(a.dot(y_S.normalized()), -1.0, 1.0));
+  if (r.rate_rms < params.forearm_min_rate) {
+    r.reason = fmt::format("too little pronation/supination: {:.2f} rad/s RMS along the axis, {:.2f} needed",
+                           r.rate_rms, params.forearm_min_rate);
+    return r;
+  }
+  if (r.dominance < params.forearm_min_dominance) {
+    r.reason = fmt::format("the relative rotation has no dominant axis ({:.0f}% along it, {:.0f}% needed): not a "
+                           "pure pronation/supination", 100.0 * r.dominance, 100.0 * params.forearm_min_dominance);
+    return r;
+  }
+  if (r.correction > params.forearm_max_correction_deg * kDeg) {
+    r.reason = fmt::format("the measured axis is {:.0f} deg from the segment's Y axis (at most {:.0f}): refused",
+                           r.correction / kDeg, params.forearm_max_correction_deg);
+    return r;
+  }
+  // q_BS' = q_BS q_c^-1 with q_c y_S = a: then q_BS'^-1 Y_B = q_c y_S = a.
+  const Quaterniond q_c = math::from_two_vectors(y_S, a);
+  r.q_BS = math::canonical(q_BS_forearm * q_c.conjugate());
+  r.accepted = true;
+  return r;
+}
+
+}  // namespace kt::body

@@ -1,0 +1,227 @@
+#pragma once
+// Sensor-to-segment calibration of a body-worn suit (issue 4, deliverable 1; docs/calibration.md).
+//
+// Pose calibration (MVN paper eq. 1, q_GB = q_GS q_BS^-1, solved for q_BS):
+//   1. Orientation of every sensor in the pose. kt::ahrs::Ahrs runs on each stream from the recording's start
+//      through the pose window [t0, t1] (9D with a magnetometer, else 6D). Over the still part of the pose, the
+//      last `still_window_s` of it, the outputs are averaged by the chordal L2 mean (Markley et al. 2007: the
+//      eigenvector of the largest eigenvalue of M = sum_k q_k q_k^T, sign-free). At rest the mean accelerometer
+//      f_mean_S is gravity and the mean magnetometer m_mean_S (less the AHRS's hard-iron estimate) the field: in 9D,
+//      when the AHRS judged the field undisturbed in most of the window, q_GS_pose = TRIAD(f_mean_S, m_mean_S) (as
+//      the AHRS initialises: X_G the horizontal field, Z_G up); otherwise (6D, a disturbed field) the AHRS mean with
+//      its inclination corrected: q_GS_pose = FromTwoVectors(R_GS f_mean_S, Z_G) q_GS_mean. (When the pose opens the
+//      recording, the AHRS's 3 s gravity low-pass and its gyro bias have not settled yet.)
+//   2. The subject's heading psi, one unknown shared by every segment. With the NOMINAL mounting as the prior,
+//      each sensor gives the rotation D_i = q_GS_i q_BS_nominal_i^-1 q_GB_pose_i(0)^-1, ideally Rz(psi).
+//      D_i = Rz(psi_i) Incl_i (math::split_heading_inclination); the tilt tau_i = angle(Incl_i) says how well the
+//      sensor agrees with its nominal mounting and the pose. Weights w0_i = 1 / (sigma_tilt^2 + tau_i^2), zero for
+//      tau_i > heading_max_tilt_deg or a sensor that was not still. psi = the robust weighted circular mean: the
+//      candidate psi_j with the largest Tukey-kernel support, then iteratively reweighted circular means
+//      psi = atan2(sum w_i sin psi_i, sum w_i cos psi_i), w_i = w0_i (1 - (e_i / c)^2)^2 for |e_i| < c, else 0,
+//      e_i = wrap(psi_i - psi), c = heading_outlier_deg.
+//      9D: every psi_i is in the one magnetic frame G. 6D: each sensor's AHRS frame G_i has its own arbitrary
+//      heading; the common frame is the AHRS frame of the reference sensor (the root segment's, else the most
+//      reliable), psi = its psi_i, and every other sensor's frame is brought into it by the heading offset
+//      d_i = psi - psi_i (q_GS_i = Rz(d_i) q_GiS_i): the subject's heading is arbitrary but common.
+//   3. Alignment: q_BS_i = q_GB_pose_i(psi)^-1 q_GS_i, with q_GB_pose the model's reference pose (npose,
+//      model::reference_pose) or the T-pose (the same with the upper arms abducted 90 deg about their X axes:
+//      RightUpperArm -90 deg, LeftUpperArm +90 deg, children following). 3 DOF per sensor; the rotation of a
+//      segment about the vertical is known only through psi (9D) and, in 6D, is the nominal mounting's.
+//      Position: r_B = the model's nominal site p_B (a static pose cannot see it).
+// Functional forearm axis (pronation/supination): in a window where the subject pro/supinates, the relative rate
+//   w_rel_S = (w_f - b_f) - R_SfSu (w_u - b_u),  R_SfSu = R_GSf^T R_GSu (AHRS orientations, biases b),
+//   has its dominant direction along the forearm's long axis Y_B: a_S = the principal eigenvector of
+//   sum w_rel w_rel^T (sign: towards the current Y axis y_S = R_BS^T e_y). q_BS <- q_BS q_c^-1 with
+//   q_c = FromTwoVectors(y_S, a_S), the smallest correction that maps the current Y axis onto a_S.
+// Units: SI inside (rad, rad/s, m/s^2); degrees only in the YAML keys named _deg and in the report's text.
+// Bad input never throws from the numerics: NaN samples are skipped (the AHRS flags them), a sensor without valid
+// data in the window is reported missing and keeps its nominal alignment. Only a recording without a calibration
+// phase (or a bad window or pose name) is an error: CalibrationError naming what is missing.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "config/config.h"
+#include "engine/ahrs/ahrs_params.h"
+#include "engine/body/body_layout.h"
+#include "engine/time/samples.h"
+#include "io/recording.h"
+#include "models/skeleton_model.h"
+
+namespace kt::body {
+
+// A calibration that cannot be done: no calibration phase, an unclosed or empty window, an unknown pose name.
+class CalibrationError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Parameters (YAML section `calibration:`; calibration_schema()). Defaults serve all data; nothing is per recording.
+struct CalibrationParams {
+  std::string phase = "auto";       // which phase: auto (the first npose or tpose phase), npose or tpose
+  double still_window_s = 1.5;      // s, the pose's last seconds that are averaged (0.1..60)
+  // Stillness per sensor in that window: the spread of the 0.1 s means of w_S and f_S about their window means
+  // (sqrt of the trace of their covariance): movement below about 5 Hz, white noise averaged down. A constant rate
+  // cannot be told from the gyro bias.
+  double still_gyr_good = 0.05;     // rad/s (about 3 deg/s): at most this for "good"
+  double still_gyr_poor = 0.25;     // rad/s: above this the sensor moved: poor, and left out of the heading
+  double still_acc_good = 0.15;     // m/s^2: accelerometer std for "good"
+  double still_acc_poor = 0.6;      // m/s^2
+  // Gravity check: angle between the measured up direction in S and the one the nominal mounting predicts.
+  double gravity_warn_deg = 20.0;   // deg: acceptable above this (a strap rotated, an imperfect pose)
+  double gravity_poor_deg = 45.0;   // deg: poor above this (upside down, on the wrong segment)
+  // Heading estimation and check.
+  double heading_sigma_tilt_deg = 3.0;   // deg, sigma_tilt of the weights (mounting misalignment floor)
+  double heading_max_tilt_deg = 30.0;    // deg: a sensor tilted more than this against its nominal mounting gives
+                                         // no heading (its yaw is unrelated to the body's)
+  double heading_outlier_deg = 30.0;     // deg, c of the Tukey weights: farther from psi is an outlier
+  double heading_warn_deg = 20.0;        // deg: a sensor's heading residual above this is acceptable with a warning
+  double heading_poor_deg = 60.0;        // deg: above this poor (rotated on the segment, on the wrong segment)
+  double heading_spread_warn_deg = 10.0; // deg: weighted RMS of the residuals above this: acceptable
+  // Magnetic field (9D): per sensor, its mean |m| against the median over the sensors, and its dip.
+  double mag_norm_tolerance = 0.05;      // relative: |ratio - 1| above this is acceptable; 4x this is poor
+  double mag_dip_tolerance_deg = 5.0;    // deg: dip against the median dip; 4x this is poor
+  // Functional forearm axis.
+  double forearm_min_rate = 0.5;         // rad/s: RMS relative rate along the axis needed to accept it
+  double forearm_min_dominance = 0.8;    // the axis's share of the relative rate energy (largest eigenvalue / trace)
+  double forearm_max_correction_deg = 45.0;  // deg: a larger correction is refused (not a pro/supination)
+};
+const config::Schema<CalibrationParams>& calibration_schema();
+// The first problem as "key: message" (ranges, and good <= poor for every pair), or "".
+std::string validate(const CalibrationParams& params);
+
+enum class CalibrationPose { kNPose, kTPose };
+std::string_view to_string(CalibrationPose pose);                  // "npose" | "tpose"
+std::optional<CalibrationPose> parse_calibration_pose(std::string_view text);
+
+// q_GB of every segment (model order) in the pose for a body facing `heading_rad` (ccw from north). The T-pose
+// needs RightUpperArm and LeftUpperArm: std::invalid_argument otherwise.
+std::vector<Eigen::Quaterniond> pose_orientations(const model::SkeletonModel& model, CalibrationPose pose,
+                                                  double heading_rad);
+
+// The time window of the pose.
+struct CalibrationWindow {
+  CalibrationPose pose = CalibrationPose::kNPose;
+  Timestamp start = Timestamp::invalid();
+  Timestamp end = Timestamp::invalid();
+};
+// The calibration phase of a recording's events (io::pair_phases): the first phase labelled npose or tpose
+// (`phase` "auto"), or the first with that label. CalibrationError when there is none, it was never closed, or it
+// is empty; the message lists the phases found.
+CalibrationWindow find_calibration_window(const std::vector<io::RecordingEvent>& events,
+                                          std::string_view phase = "auto");
+
+// The chordal L2 mean of unit quaternions (sign-free; Markley 2007). Non-finite entries are skipped; identity for
+// none.
+Eigen::Quaterniond chordal_mean(std::span<const Eigen::Quaterniond> q);
+
+// One sensor's input: the stream name, the model's sensor site and its samples in time order (from the
+// recording's start, through at least the window).
+struct SensorInput {
+  std::string name;
+  std::string site;
+  std::span<const ImuSample> samples;
+};
+
+// Per sensor, what the pose says about it.
+struct SensorQuality {
+  std::string name, site;
+  bool present = false;          // valid samples in the still window
+  int samples = 0;               // samples used in the still window
+  double gyr_rms = 0.0;          // rad/s, spread of the 0.1 s means of w_S in the window (see still_gyr_good)
+  double acc_std = 0.0;          // m/s^2, the same of f_S
+  double acc_norm = 0.0;         // m/s^2, |mean f_S| (gravity at rest)
+  double gravity_angle = 0.0;    // rad, measured up in S against the nominal mounting's prediction
+  double heading = 0.0;          // rad, psi_i (in the sensor's own frame in 6D)
+  double heading_residual = 0.0; // rad, wrap(psi_i - psi) (0 for the reference sensor in 6D)
+  double heading_weight = 0.0;   // relative weight in psi (0: not used)
+  bool has_mag = false;
+  double mag_norm = 0.0;         // input unit, |mean m_S|
+  double mag_norm_ratio = 1.0;   // mag_norm / the median over the sensors
+  double mag_dip = 0.0;          // rad, dip (positive down) of the mean field against the measured gravity
+  double mag_dip_deviation = 0.0;  // rad, mag_dip - the median dip
+  std::string grade = "good";    // good | acceptable | poor
+  std::vector<std::string> reasons;
+};
+
+struct CalibrationQuality {
+  std::string grade = "good";          // the worst of the sensors' and the session's: good | acceptable | poor
+  std::vector<std::string> reasons;    // every reason below good, naming the sensor
+  std::vector<std::string> notes;      // informative: 6D, sites of the model's default set not in the suit
+  std::string pose;                    // npose | tpose
+  double window_start_s = 0.0, window_end_s = 0.0;  // s, the still window averaged
+  bool magnetometer = false;           // 9D
+  double heading = 0.0;                // rad, psi
+  double heading_spread = 0.0;         // rad, weighted RMS of the heading residuals of the sensors used
+  int heading_sensors = 0;             // sensors with a non-zero weight in psi
+  double mag_norm_median = 0.0;        // input unit
+  std::vector<SensorQuality> sensors;  // input order
+  std::vector<std::string> missing;    // sensors without valid data in the window (or with an unknown site)
+  std::vector<model::DimensionValue> dimensions;  // the model's body dimensions, measured or regressed
+
+  std::string text() const;            // multi-line report, degrees
+  nlohmann::json to_json() const;      // SI (rad), keys as the fields
+};
+
+// The body dimensions of a scaled model with what set them (measured_by: a measurement, "" regressed).
+std::vector<model::DimensionValue> dimension_report(const model::SkeletonModel& model);
+
+struct SensorCalibration {
+  SensorAlignment alignment;         // q_BS calibrated (nominal when !calibrated), r_B = the nominal site p_B
+  bool calibrated = false;
+  Eigen::Quaterniond q_GS_pose = Eigen::Quaterniond::Identity();  // mean in the still window, common frame G
+  double heading_offset = 0.0;       // rad, d_i: Rz(d_i) maps the sensor's AHRS frame into G (0 in 9D)
+  Eigen::Vector3d gyr_bias_S = Eigen::Vector3d::Zero();  // rad/s, the AHRS's estimate at the window's end
+};
+
+struct CalibrationResult {
+  CalibrationWindow window;
+  bool magnetometer = false;  // 9D
+  double heading = 0.0;       // rad, psi in G
+  std::vector<SensorCalibration> sensors;  // input order (sensors with an unknown site are left out)
+  CalibrationQuality quality;
+  // The alignments of the calibrated sensors, for BodyLayout.
+  std::vector<SensorAlignment> alignments() const;
+};
+
+// Pose calibration of `sensors` (any subset of the model's sites). Every sensor runs in 9D if all of them carry a
+// magnetometer in the window (and ahrs.mode allows it), else all in 6D. CalibrationError for an invalid window or
+// an unknown site for every sensor; std::invalid_argument for invalid params.
+CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<const SensorInput> sensors,
+                                 const CalibrationWindow& window, const CalibrationParams& params = {},
+                                 const ahrs::AhrsParams& ahrs = {});
+// The same for a whole recording: every imu stream, by its site; the window from the events unless given.
+CalibrationResult calibrate_recording(const model::SkeletonModel& model, const io::RecordingContents& recording,
+                                      const CalibrationParams& params = {}, const ahrs::AhrsParams& ahrs = {},
+                                      std::optional<CalibrationWindow> window = std::nullopt);
+// The model scaled to a recording's subject: header.body -> io::body_dimensions_from_json -> SkeletonModel::load.
+model::SkeletonModel model_for_recording(const io::RecordingHeader& header, const std::string& model_path);
+
+// Functional calibration of the forearm's long axis (see the header comment).
+struct ForearmAxisResult {
+  bool accepted = false;
+  std::string reason;                  // why not accepted ("" when accepted)
+  Eigen::Quaterniond q_BS = Eigen::Quaterniond::Identity();  // corrected (the input when not accepted)
+  Eigen::Vector3d axis_S = Eigen::Vector3d::Zero();  // unit, the measured axis in S
+  double correction = 0.0;             // rad, angle between the previous Y axis and axis_S
+  double dominance = 0.0;              // largest eigenvalue / trace of sum w_rel w_rel^T
+  double rate_rms = 0.0;               // rad/s, RMS of w_rel along the axis
+  int samples = 0;                     // sample pairs used
+};
+// `forearm`, `upper_arm`: each sensor's samples in time order from the recording's start (or any earlier time)
+// through `end`: both AHRS run over all of them; pairs within half a sample period of each other in [start, end]
+// are used. `relative_heading` (rad): d_upper_arm - d_forearm of CalibrationResult (6D), 0 in 9D. Never throws for
+// bad data: an unusable window gives accepted = false and the reason.
+ForearmAxisResult calibrate_forearm_axis(std::span<const ImuSample> forearm, std::span<const ImuSample> upper_arm,
+                                         Timestamp start, Timestamp end, const Eigen::Quaterniond& q_BS_forearm,
+                                         double relative_heading = 0.0, const CalibrationParams& params = {},
+                                         const ahrs::AhrsParams& ahrs = {});
+
+}  // namespace kt::body
