@@ -79,6 +79,7 @@ int run_process(const ProcessCliOptions& o) {
     }
   }
   if (!o.covariance.empty()) options.filter.covariance = o.covariance;
+  options.declination_deg = o.declination_deg;
   ProgressBar::Options po;
   po.mode = o.quiet ? ProgressBar::Mode::kOff : ProgressBar::Mode::kAuto;
   std::unique_ptr<ProgressBar> bar;

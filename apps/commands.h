@@ -72,6 +72,7 @@ struct ProcessCliOptions {
   std::string config_path;  // YAML with sections body, calibration, contacts
   std::string model_path;
   std::string covariance;   // "" = the config's
+  double declination_deg = 0.0;
   bool quiet = false;
 };
 int run_process(const ProcessCliOptions& o);

@@ -150,6 +150,9 @@ int main(int argc, char** argv) {
   c_proc->add_option("--model", proc.model_path, "model YAML (default: the recording's, scaled to its body)");
   c_proc->add_option("--covariance", proc.covariance, "per_sensor (fast) or dense (reference)")
       ->check(CLI::IsMember({"per_sensor", "dense"}));
+  c_proc->add_option("--declination", proc.declination_deg,
+                     "deg, magnetic declination east of true north: outputs with X at true north (0: magnetic north)")
+      ->capture_default_str();
   c_proc->add_flag("-q,--quiet", proc.quiet, "no progress bar");
 
   // import

@@ -27,6 +27,8 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
           .add("correction_rate_hz", &P::correction_rate_hz, "Hz", "joint, contact and heading corrections",
                {1.0, 2000.0})
           .add("laxity_scale", &P::laxity_scale, "1", "multiplies every joint's position_sigma", {0.01, 100.0})
+          .add("chain_sigma_per_m", &P::chain_sigma_per_m, "m/m",
+               "added link laxity per metre of unsensored chain (non-uniform bending of spine and neck)", {0.0, 10.0})
           .add("covariance", &P::covariance, "per_sensor: block-diagonal by sensor (fast); dense: full (reference)",
                {"per_sensor", "dense"})
           .add("init_orientation_sigma", &P::init_orientation_sigma, "rad", "initial orientation uncertainty",
@@ -250,10 +252,13 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
   const model::SkeletonModel& m = layout_->model();
   for (const SensorLink& link : layout_->links()) {
     double var = 0.0;
-    for (const model::JointIndex j : link.joints) {
-      const double s = m.joint(j).position_sigma * params_.laxity_scale;
+    double unsensored_m = 0.0;  // the path's length through unsensored segments
+    for (std::size_t k = 0; k < link.joints.size(); ++k) {
+      const double s = m.joint(link.joints[k]).position_sigma * params_.laxity_scale;
       var += s * s;
+      if (layout_->sensor_on(link.steps[k].segment) < 0) unsensored_m += link.steps[k].offset_B.norm();
     }
+    var += std::pow(params_.chain_sigma_per_m * unsensored_m, 2);
     const eskf::Measurement<3> meas = link_measurement(*layout_, link, filter_.state(), blocks_, std::sqrt(var));
     if (filter_.update(ch_link_, meas).accepted()) ++counters_.link_updates;
     else ++counters_.link_rejected;

@@ -38,10 +38,14 @@ namespace kt::body {
 
 struct BodyFilterParams {
   double gyr_noise_density = 0.002;     // rad/s/sqrt(Hz): gyroscope white noise (MTx/MTw ~ 0.0009, margin for timing)
-  double acc_noise_density = 0.05;      // m/s^2/sqrt(Hz): accelerometer white noise plus soft tissue and model error
+  double acc_noise_density = 0.01;      // m/s^2/sqrt(Hz): accelerometer white noise (MTx/MTw datasheets ~0.002) with
+                                        // a margin of 5x for soft tissue, vibration and timing
   double gyr_bias_random_walk = 2e-4;   // rad/s/sqrt(s)
   double correction_rate_hz = 60.0;     // Hz, joint, contact and heading corrections (<= the frame rate)
   double laxity_scale = 1.0;            // multiplies each joint's position_sigma (model YAML)
+  // m per m: added laxity of a link for the unsensored (interpolated or rigid) part of its path. A real spine or
+  // neck does not bend uniformly: the chain's end misses the uniform bend's by a fraction of the chain's length.
+  double chain_sigma_per_m = 0.1;
   std::string covariance = "per_sensor";  // per_sensor | dense
   // Initial uncertainty (after calibration).
   double init_orientation_sigma = 0.03;  // rad
@@ -49,8 +53,8 @@ struct BodyFilterParams {
   double init_velocity_sigma = 0.05;     // m/s
   double init_gyr_bias_sigma = 0.005;    // rad/s
   // Contacts.
-  double contact_velocity_sigma = 0.03;  // m/s, zero velocity of a landmark in contact
-  double contact_position_sigma = 0.01;  // m, horizontal pin at the touch-down point
+  double contact_velocity_sigma = 0.1;   // m/s, zero velocity of a landmark in contact (a foot rolls over its heel)
+  double contact_position_sigma = 0.03;  // m, horizontal pin at the touch-down point (the roll moves it by cm)
   double contact_height_sigma = 0.005;   // m, the contact surface height
   // Magnetometer.
   bool use_magnetometer = true;

@@ -117,9 +117,12 @@ eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink
 bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Vector3d& l_S) {
   const model::SkeletonModel& m = layout.model();
   const model::Landmark& L = m.landmark(landmark);
-  // Walk up from the landmark's segment through segments rigid to a sensored one.
+  // A landmark on a sensored segment: itself. On an unsensored segment rigid to a sensored parent (the toe tip on
+  // the toe, rigid to the foot): the joint where that rigid chain attaches (the ball of the foot). The rigid toe
+  // stands for a toe that really bends: at toe-off the tip stays on the floor while the foot rotates about the
+  // ball, so pinning the tip through a rigid toe would tilt the foot; the ball is where the foot's own contact is.
   model::SegmentIndex seg = L.segment;
-  Vector3d l_X = L.p_B;  // in the current segment's frame; rigid segments share the sensored segment's axes
+  Vector3d l_X = L.p_B;
   while (layout.sensor_on(seg) < 0) {
     const SegmentRule& r = layout.rule(seg);
     if (r.rule != OrientationRule::kRigid) return false;
@@ -128,7 +131,7 @@ bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark,
         (layout.rule(parent).rule != OrientationRule::kSensored && layout.rule(parent).rule != OrientationRule::kRigid)) {
       return false;
     }
-    l_X += m.segment(seg).joint_offset_parent;
+    l_X = m.segment(seg).joint_offset_parent;  // the joint centre, in the parent's frame
     seg = parent;
   }
   sensor = layout.sensor_on(seg);

@@ -60,8 +60,10 @@ void read_orientations(const eskf::State& state, std::span<const SensorBlocks> b
 eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink& link, const eskf::State& state,
                                       std::span<const SensorBlocks> blocks, double sigma_m);
 
-// A landmark's lever arm from a sensor, in the sensor frame: the landmark must be on the sensor's segment or on a
-// segment rigid to it (the toe tip from the foot's sensor). Returns false (and leaves l_S) otherwise.
+// The contact point of a landmark and its lever arm from a sensor, in the sensor frame: the landmark itself on a
+// sensored segment; for a landmark on an unsensored segment rigid to a sensored one (the toe tip on the rigid toe),
+// the joint where that rigid chain attaches (the ball of the foot: a real toe bends, the tip stays down while the
+// foot rolls over the ball). Returns false (and leaves l_S) for a landmark on an interpolated segment.
 bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Eigen::Vector3d& l_S);
 
 eskf::Measurement<3> contact_velocity_measurement(const eskf::State& state, const SensorBlocks& b,

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <numbers>
 
 #include "engine/body/body_outputs.h"
 #include "io/recording.h"
@@ -79,22 +80,26 @@ ProcessResult process_recording(const std::string& path, const ProcessOptions& o
   out.frame_rate_hz = rate;
   const double dt = 1.0 / rate;
 
-  // The initial state: the calibration pose at its end, at rest, the floor at z = 0 below the root.
+  // The initial state: the calibration pose at its end, at rest, the floor at z = 0 below the root. The
+  // calibration's G has X at magnetic north; a declination D turns it to true north: v_true = Rz(-D) v_magnetic.
+  const double declination = options.declination_deg * std::numbers::pi / 180.0;
+  const Quaterniond to_true(Eigen::AngleAxisd(-declination, Vector3d::UnitZ()));
+  const double heading = cal.heading - declination;
   std::vector<Quaterniond> q0(static_cast<std::size_t>(n));
   std::vector<Vector3d> p0(static_cast<std::size_t>(n)), b0(static_cast<std::size_t>(n));
   {
-    const std::vector<Quaterniond> q_GB = pose_orientations(model, cal.window.pose, cal.heading);
+    const std::vector<Quaterniond> q_GB = pose_orientations(model, cal.window.pose, heading);
     std::vector<Quaterniond> q_pc(q_GB.size());
     for (std::size_t k = 0; k < q_GB.size(); ++k) {
       const model::SegmentIndex parent = model.segments()[k].parent;
       q_pc[k] = parent.valid() ? q_GB[parent.slot()].conjugate() * q_GB[k] : q_GB[k];
     }
-    const model::ReferencePose rp = model::reference_pose(model, cal.heading);
+    const model::ReferencePose rp = model::reference_pose(model, heading);
     model::PoseData pose(model);
     model::forward_kinematics(model, rp.p_G_root, q_pc, pose);
     for (int i = 0; i < n; ++i) {
       const SensorAlignment& a = layout.sensor(i);
-      q0[static_cast<std::size_t>(i)] = sensor_cal[static_cast<std::size_t>(i)]->q_GS_pose;
+      q0[static_cast<std::size_t>(i)] = (to_true * sensor_cal[static_cast<std::size_t>(i)]->q_GS_pose).normalized();
       p0[static_cast<std::size_t>(i)] = pose.p_G[a.segment.slot()] + pose.q_GB[a.segment.slot()] * a.r_B;
       b0[static_cast<std::size_t>(i)] = sensor_cal[static_cast<std::size_t>(i)]->gyr_bias_S;
     }

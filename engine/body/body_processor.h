@@ -28,6 +28,9 @@ struct ProcessOptions {
   ahrs::AhrsParams ahrs;
   ContactDetectorConfig contacts;
   double rate_hz = 0.0;  // frame rate; 0: the highest nominal rate of the imu streams
+  // deg, magnetic declination (east of true north positive). 0: G's X axis is magnetic north (CONVENTIONS.md);
+  // the local declination: X is true north (the initial state and the magnetic reference turn by -declination).
+  double declination_deg = 0.0;
 };
 
 struct SensorReport {

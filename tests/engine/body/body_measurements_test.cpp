@@ -120,8 +120,8 @@ TEST(BodyMeasurements, ContactJacobians) {
   EXPECT_GE(checked, 8);  // heels, toe tips (rigid toes), knees, finger tips, palms
 }
 
-// A toe tip's lever arm from the foot sensor: the toe is rigid to the foot, so the landmark sits at the foot
-// origin + toe offset + tip offset, in the foot's axes.
+// A toe tip's contact from the foot sensor: the toe is rigid to the foot, so the contact is the ball of the foot
+// (the toe's joint centre, in the foot's axes), not the tip a rigid toe would swing.
 TEST(BodyMeasurements, ToeTipLeverArmThroughTheRigidToe) {
   const Fixture f(5);
   const model::LandmarkIndex tip = *human23().find_landmark("RightToeTip");
@@ -130,8 +130,7 @@ TEST(BodyMeasurements, ToeTipLeverArmThroughTheRigidToe) {
   ASSERT_TRUE(landmark_lever_arm(f.layout, tip, sensor, l_S));
   EXPECT_EQ(f.layout.sensor(sensor).site, "RightFoot");
   const SensorAlignment& s = f.layout.sensor(sensor);
-  const Vector3d expected_B = human23().segment(*human23().find_segment("RightToe")).joint_offset_parent +
-                              human23().landmark(tip).p_B - s.r_B;
+  const Vector3d expected_B = human23().segment(*human23().find_segment("RightToe")).joint_offset_parent - s.r_B;
   EXPECT_LT((s.q_BS * l_S - expected_B).norm(), 1e-12);
 }
 
