@@ -15,6 +15,7 @@
 #include "io/body_kinematics.h"
 #include "io/csv.h"
 #include "io/orientation_csv.h"
+#include "io/recording.h"
 #include "models/skeleton_model.h"
 
 namespace kt::app {
@@ -115,8 +116,40 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
              cell(r.relative_position_rmse_m, 4, 0), cell(r.joint_angle_rmse_deg, 3, 0),
              cell(r.drift_end_percent, 3, 0), cell(r.drift_mean_percent, 3, 0), cell(r.root_path_length_m, 2, 0),
              cell(r.com_rmse_m, 4, 0), r.com_source.empty() ? "not scored" : r.com_source);
+  // The segments that carry a sensor (the truth's suit): what the engine measures, as against what the model infers
+  // (spine, neck, toes).
+  nlohmann::json sensored = nullptr;
+  {
+    const io::RecordingReader reader(o.truth_path);
+    std::vector<std::string> names;
+    if (reader.header().suit.contains("sensors") && reader.header().suit["sensors"].is_array()) {
+      for (const auto& s : reader.header().suit["sensors"]) {
+        if (s.contains("segment") && s["segment"].is_string()) names.push_back(s["segment"].get<std::string>());
+      }
+    }
+    double sum_t = 0.0, sum_h = 0.0, sum_i = 0.0;
+    std::size_t count = 0;
+    for (const eval::SegmentMetrics& s : r.segments) {
+      if (std::find(names.begin(), names.end(), s.name) == names.end() || !std::isfinite(s.orientation_total_rmse_deg)) continue;
+      const double w = static_cast<double>(s.samples);
+      sum_t += w * s.orientation_total_rmse_deg * s.orientation_total_rmse_deg;
+      sum_h += w * s.orientation_heading_rmse_deg * s.orientation_heading_rmse_deg;
+      sum_i += w * s.orientation_inclination_rmse_deg * s.orientation_inclination_rmse_deg;
+      count += s.samples;
+    }
+    if (count > 0) {
+      const double n = static_cast<double>(count);
+      sensored = {{"segments", names.size()},
+                  {"orientation_total_rmse_deg", std::sqrt(sum_t / n)},
+                  {"orientation_heading_rmse_deg", std::sqrt(sum_h / n)},
+                  {"orientation_inclination_rmse_deg", std::sqrt(sum_i / n)}};
+      fmt::print("SENSORED {} segments: orientation {:.3f} deg (heading {:.3f}, inclination {:.3f})\n", names.size(),
+                 std::sqrt(sum_t / n), std::sqrt(sum_h / n), std::sqrt(sum_i / n));
+    }
+  }
   if (!o.json_path.empty()) {
     nlohmann::json j = eval::to_json(r);
+    j["summary"]["sensored"] = sensored;
     j["truth"] = o.truth_path;
     j["estimate"] = o.est_path;
     j["model"] = m.name();

@@ -210,6 +210,10 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
     if (have_root) {
       root_t = truth_p(t_root, b);
       root_e = est.p_G[est.index(k, e_root)];
+      if (out.scored_samples == 1 && options.align_start_horizontal) {
+        out.start_offset_G = Vector3d(root_e.x() - root_t.x(), root_e.y() - root_t.y(), 0.0);
+      }
+      root_e -= out.start_offset_G;
     }
     for (std::size_t s = 0; s < ns; ++s) {
       const Quaterniond q_t = truth_q(t_idx[s], b);
@@ -222,11 +226,11 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
       pool_total.add(o.total_rad * kRadToDeg);
       pool_heading.add(o.heading_rad * kRadToDeg);
       pool_incl.add(o.inclination_rad * kRadToDeg);
-      const double e_pos = (est.p_G[ae] - p_t).norm();
+      const double e_pos = (est.p_G[ae] - out.start_offset_G - p_t).norm();
       acc_pos[s].add(e_pos);
       pool_pos.add(e_pos);
       if (have_root) {
-        const double e_rel = ((est.p_G[ae] - root_e) - (p_t - root_t)).norm();
+        const double e_rel = ((est.p_G[ae] - out.start_offset_G - root_e) - (p_t - root_t)).norm();
         acc_rel[s].add(e_rel);
         pool_rel.add(e_rel);
       }
@@ -252,14 +256,14 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
     }
     if (out.com_source == "files") {
       const Vector3d c_t = lerp(truth.com_p_G[b.j0], truth.com_p_G[b.j1], b.f);
-      acc_com.add((est.com_p_G[static_cast<std::size_t>(k)] - c_t).norm());
+      acc_com.add((est.com_p_G[static_cast<std::size_t>(k)] - out.start_offset_G - c_t).norm());
     } else if (out.com_source == "model") {
       for (std::size_t i = 0; i < model_t.size(); ++i) {
         pose_t.q_GB[i] = truth_q(model_t[i], b);
         pose_t.p_G[i] = truth_p(model_t[i], b);
         const std::size_t ae = est.index(k, model_e[i]);
         pose_e.q_GB[i] = est.q_GB[ae].normalized();
-        pose_e.p_G[i] = est.p_G[ae];
+        pose_e.p_G[i] = est.p_G[ae] - out.start_offset_G;
       }
       acc_com.add((model::centre_of_mass(model, pose_e) - model::centre_of_mass(model, pose_t)).norm());
     }
@@ -378,6 +382,7 @@ nlohmann::json to_json(const BodyMetrics& m) {
       {"position_rmse_m", num(m.position_rmse_m)},
       {"relative_position_rmse_m", num(m.relative_position_rmse_m)},
       {"joint_angle_rmse_deg", num(m.joint_angle_rmse_deg)},
+      {"start_offset_m", {m.start_offset_G.x(), m.start_offset_G.y()}},
       {"drift",
        {{"root_segment", m.root_segment},
         {"path_length_m", num(m.root_path_length_m)},

@@ -41,6 +41,10 @@ namespace kt::eval {
 struct BodyMetricsOptions {
   std::string phase = "motion";  // the truth phase label to score, or "all"
   double max_gap_s = 0.1;        // s, truth samples further apart than this are not interpolated across
+  // An inertial system knows its horizontal position only relative to its start (its origin is where the
+  // calibration put it): remove the horizontal offset of the root at the first scored sample from every estimated
+  // position (positions, drift, CoM). Heights and orientations are never aligned.
+  bool align_start_horizontal = true;
 };
 
 inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -85,6 +89,7 @@ struct BodyMetrics {
   std::vector<JointMetrics> joints;      // model order
   std::vector<std::string> unscored_segments;  // truth segments missing from the estimate
 
+  Eigen::Vector3d start_offset_G = Eigen::Vector3d::Zero();  // m, removed from the estimate's positions (x, y)
   // Pooled summaries.
   double orientation_total_rmse_deg = kNaN;
   double orientation_heading_rmse_deg = kNaN;

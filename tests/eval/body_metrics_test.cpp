@@ -143,7 +143,9 @@ TEST(BodyMetrics, APositionOffsetGivesItsLength) {
   io::BodyKinematics est = truth();
   const Vector3d d(0.012, -0.016, 0.0);  // 2 cm
   for (Vector3d& p : est.p_G) p += d;
-  const BodyMetrics m = evaluate_body(truth(), est, human23(), all());
+  BodyMetricsOptions unaligned = all();
+  unaligned.align_start_horizontal = false;
+  const BodyMetrics m = evaluate_body(truth(), est, human23(), unaligned);
   for (const SegmentMetrics& s : m.segments) {
     EXPECT_NEAR(s.position_rmse_m, 0.02, 1e-12) << s.name;
     EXPECT_NEAR(s.position_max_m, 0.02, 1e-12) << s.name;
@@ -151,6 +153,14 @@ TEST(BodyMetrics, APositionOffsetGivesItsLength) {
   }
   EXPECT_NEAR(m.com_rmse_m, 0.02, 1e-12);  // the CoM moves with every segment
   EXPECT_NEAR(m.root_end_error_m, 0.02, 1e-12);
+  // By default the horizontal start offset is removed (an inertial system's origin is arbitrary): exact again, and
+  // the offset is reported; a vertical offset is never removed.
+  const BodyMetrics aligned = evaluate_body(truth(), est, human23(), all());
+  EXPECT_LT((aligned.start_offset_G - d).norm(), 1e-12);
+  for (const SegmentMetrics& s : aligned.segments) EXPECT_NEAR(s.position_rmse_m, 0.0, 1e-12) << s.name;
+  io::BodyKinematics up = truth();
+  for (Vector3d& p : up.p_G) p.z() += 0.02;
+  EXPECT_NEAR(segment(evaluate_body(truth(), up, human23(), all()), "Pelvis").position_rmse_m, 0.02, 1e-12);
 
   io::BodyKinematics one = truth();
   const int hand = one.find_segment("LeftHand");
