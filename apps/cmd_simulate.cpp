@@ -15,7 +15,10 @@ namespace kt::app {
 
 int run_simulate(const SimulateOptions& o) {
   sim::SimulationSpec spec;
-  spec.motion_path = o.motion_path;
+  spec.motion_path = o.motion_paths.at(0);
+  spec.more_motions.assign(o.motion_paths.begin() + 1, o.motion_paths.end());
+  spec.session.repeat = o.repeat;
+  spec.session.duration_s = o.duration_s;
   spec.mapping = o.mapping;
   spec.suit = o.suit;
   spec.aiding = o.aiding;

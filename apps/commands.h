@@ -42,7 +42,9 @@ int run_evaluate_body(const EvaluateBodyOptions& o);
 
 // kinetrack simulate: the virtual suit on a BVH clip -> recording + truth (docs/simulation.md).
 struct SimulateOptions {
-  std::string motion_path;
+  std::vector<std::string> motion_paths;  // the first, then the chained ones
+  int repeat = 1;
+  double duration_s = 0.0;
   std::string suit = "full_body";
   std::string aiding;  // "" = none
   std::string scene;   // --path: a scene or path file, or a scene preset; "" = the default scene

@@ -106,7 +106,14 @@ int main(int argc, char** argv) {
   // simulate
   kt::app::SimulateOptions simo;
   auto* c_sim = app.add_subcommand("simulate", "Virtual suit: synthesise a recording and its truth from a BVH clip");
-  c_sim->add_option("--motion", simo.motion_path, "motion-capture clip (BVH)")->required()->check(CLI::ExistingFile);
+  c_sim->add_option("--motion", simo.motion_paths,
+                    "motion-capture clip (BVH); several: played in order, each continuing where the previous ended")
+      ->required()
+      ->check(CLI::ExistingFile);
+  c_sim->add_option("--repeat", simo.repeat, "play the clip sequence this many times")->capture_default_str();
+  c_sim->add_option("--duration", simo.duration_s,
+                    "s: keep repeating the sequence until the session lasts this long (0: off)")
+      ->capture_default_str();
   c_sim->add_option("--suit", simo.suit, "suit preset (full_body, lower_body, upper_body, mixed_sparse) or YAML")
       ->capture_default_str();
   c_sim->add_option("--aiding", simo.aiding, "aiding preset (all, gnss_ski, uwb_hall, lpm_ice_rink, lab_markers, "

@@ -95,7 +95,8 @@ void put(double*& at, const Vector3d& v) {
 nlohmann::json session_json(const SessionOptions& o) {
   return {{"calibration_pose", o.calibration_pose}, {"calibration_s", o.calibration_s},
           {"transition_s", o.transition_s},         {"ramp_s", o.ramp_s},
-          {"until", o.until}};
+          {"until", o.until},                       {"repeat", o.repeat},
+          {"duration_s", o.duration_s}};
 }
 
 }  // namespace
@@ -122,8 +123,19 @@ SimulationSummary simulate(const SimulationSpec& spec, const std::string& record
   mo.body.sex = spec.sex;
   const MotionTruth clip = MotionTruth::from_file(spec.motion_path, mapping, mo);
   const model::SkeletonModel& model = clip.model();
+  // Chained clips take the first clip's subject (one body through the whole session).
+  std::vector<std::unique_ptr<MotionTruth>> more;
+  for (const std::string& path : spec.more_motions) {
+    MotionTruthOptions same = mo;
+    same.body = model.body();
+    same.estimate_height = false;
+    same.estimate_arm_span = false;
+    more.push_back(std::make_unique<MotionTruth>(MotionTruth::from_file(path, mapping, same)));
+  }
+  std::vector<const MotionTruth*> clips = {&clip};
+  for (const auto& m : more) clips.push_back(m.get());
   const Scene scene = spec.scene.empty() ? default_scene(spec.seed) : load_scene(spec.scene, spec.seed);
-  const SessionTruth session(clip, spec.session, scene.path);
+  const SessionTruth session(std::span<const MotionTruth* const>(clips), spec.session, scene.path);
   const LocalView ground(session);
 
   // ---- the devices ----
@@ -168,6 +180,7 @@ SimulationSummary simulate(const SimulationSpec& spec, const std::string& record
   // ---- the files ----
   nlohmann::json simulation = {
       {"motion", fs::path(spec.motion_path).filename().string()},
+      {"more_motions", spec.more_motions},
       {"mapping", spec.mapping},
       {"suit", spec.suit},
       {"aiding", spec.aiding},

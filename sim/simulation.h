@@ -26,6 +26,8 @@ namespace kt::sim {
 
 struct SimulationSpec {
   std::string motion_path;                // BVH clip
+  std::vector<std::string> more_motions;  // further clips played after it, in order (chained: each placed where
+                                          // the previous ended; body dimensions from the first)
   std::string mapping = "cmu_to_human23";  // a mapping name (models/mappings) or a YAML path
   std::string suit = "full_body";         // a suit preset name (sim/suit/presets) or a YAML path
   std::string aiding;                     // "": none; an aiding preset name (sim/aiding/presets) or a YAML path

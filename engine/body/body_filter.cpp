@@ -6,6 +6,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "engine/ahrs/ahrs_measurements.h"
 #include "engine/math/so3.h"
 
 namespace kt::body {
@@ -42,6 +43,10 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
           .add("contact_position_sigma", &P::contact_position_sigma, "m", "horizontal pin at the touch-down point",
                {1e-4, 10.0})
           .add("contact_height_sigma", &P::contact_height_sigma, "m", "height of the contact surface", {1e-4, 10.0})
+          .add("gravity_lp_tau_s", &P::gravity_lp_tau_s, "s", "low-pass of the accelerometer for inclination",
+               {0.01, 100.0})
+          .add("gravity_sigma", &P::gravity_sigma, "m/s^2", "noise of the low-passed specific force (0: off)",
+               {0.0, 100.0})
           .add("use_magnetometer", &P::use_magnetometer, "heading from the magnetometers")
           .add("heading_sigma", &P::heading_sigma, "rad", "heading noise per sensor and correction", {1e-4, 3.2})
           .add("mag_norm_tolerance", &P::mag_norm_tolerance, "1",
@@ -50,7 +55,11 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
                {0.0, 3.2})
           .add("heading_gate_probability", &P::heading_gate_probability, "1", "chi^2 gate of the heading update",
                {0.0, 0.999999})
-          .add("gravity_mps2", &P::gravity_mps2, "m/s^2", "gravity magnitude", {9.7, 9.9});
+          .add("gravity_mps2", &P::gravity_mps2, "m/s^2", "gravity magnitude", {9.7, 9.9})
+          .add("dropout_orientation_rw", &P::dropout_orientation_rw, "rad/sqrt(s)",
+               "orientation uncertainty growth of a sensor without samples", {0.0, 100.0})
+          .add("dropout_velocity_rw", &P::dropout_velocity_rw, "m/s/sqrt(s)",
+               "velocity uncertainty growth of a sensor without samples", {0.0, 100.0});
   return s;
 }
 
@@ -96,6 +105,7 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
   estimates_.assign(static_cast<std::size_t>(n), SensorEstimate{});
   last_.assign(static_cast<std::size_t>(n), FrameSample{});
   previous_.assign(static_cast<std::size_t>(n), FrameSample{});
+  gravity_.assign(static_cast<std::size_t>(n), GravityLowPass{});
   if (params_.covariance == "per_sensor") {
     std::vector<eskf::Filter::CovarianceGroup> groups;
     for (int i = 0; i < n; ++i) groups.push_back({12 * i, 12});
@@ -106,6 +116,7 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
   ch_contact_p_ = filter_.add_channel("contact_position", 3, 0.0);
   ch_contact_h_ = filter_.add_channel("contact_height", 1, 0.0);
   ch_heading_ = filter_.add_channel("heading", 1, params_.heading_gate_probability);
+  ch_gravity_ = filter_.add_channel("gravity", 3, 0.0);
   const model::SkeletonModel& m = layout.model();
   lever_cache_.assign(static_cast<std::size_t>(m.landmark_count()), {-1, Vector3d::Zero()});
   for (int l = 0; l < m.landmark_count(); ++l) {
@@ -140,7 +151,7 @@ void BodyFilter::initialise(std::span<const Quaterniond> q_GS, std::span<const V
   refresh_estimates();
 }
 
-void BodyFilter::propagate(int i, const FrameSample& prev, const FrameSample& sample) {
+void BodyFilter::propagate(int i, const FrameSample& prev, const FrameSample& sample, bool dropout) {
   // From the previous frame's time to this one's, with the two samples at its ends (trapezoidal, second order):
   // the state then belongs to this frame's time. (Integrating each sample forward over the period after it would
   // put every output one sample late: 8 ms at 120 Hz, degrees on a swinging foot.)
@@ -157,6 +168,17 @@ void BodyFilter::propagate(int i, const FrameSample& prev, const FrameSample& sa
   const Vector3d a0 = R0 * prev.f_S + g_G_, a1 = R1 * sample.f_S + g_G_;
   s.set_quat(b.q, q1);
   s.vec(b.p) += Vector3d(s.vec(b.v)) * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt;  // exact for a linear in time
+  {
+    GravityLowPass& g = gravity_[static_cast<std::size_t>(i)];
+    g.q_IS = (g.q_IS * math::exp_quat(wdt)).normalized();
+    const Vector3d f_I = g.q_IS * sample.f_S;
+    if (!g.started) {
+      g.f_lp_I = f_I;
+      g.started = true;
+    } else {
+      g.f_lp_I += (dt / (params_.gravity_lp_tau_s + dt)) * (f_I - g.f_lp_I);
+    }
+  }
   s.vec(b.v) += 0.5 * (a0 + a1) * dt;
   // Error transition of this step (blocks: theta 0, p 3, v 6, b_g 9), at the interval's mean specific force.
   const Vector3d f = 0.5 * (prev.f_S + sample.f_S);
@@ -177,6 +199,10 @@ void BodyFilter::propagate(int i, const FrameSample& prev, const FrameSample& sa
   Qk.block<3, 3>(6, 3) = Qk.block<3, 3>(3, 6);
   Qk.block<3, 3>(6, 6) = sa2 * dt * Matrix3d::Identity();
   Qk.block<3, 3>(9, 9) = sb2 * dt * Matrix3d::Identity();
+  if (dropout) {
+    Qk.block<3, 3>(0, 0) += std::pow(params_.dropout_orientation_rw, 2) * dt * Matrix3d::Identity();
+    Qk.block<3, 3>(6, 6) += std::pow(params_.dropout_velocity_rw, 2) * dt * Matrix3d::Identity();
+  }
   Accumulator& acc = acc_[static_cast<std::size_t>(i)];
   acc.Phi = (F * acc.Phi).eval();
   acc.Q = (F * acc.Q * F.transpose() + Qk).eval();
@@ -200,13 +226,14 @@ void BodyFilter::step(std::span<const FrameSample> samples, std::span<const Cont
     }
     e.valid = usable;
     FrameSample held = last_[static_cast<std::size_t>(i)];
-    if (!usable) held.m_S.setConstant(std::numeric_limits<double>::quiet_NaN());  // no heading from a held sample
-    if (!usable && !held.valid) {  // nothing yet: assume rest
-      held.w_S.setZero();
-      held.f_S = filter_.state().quat(blocks_[static_cast<std::size_t>(i)].q).conjugate() * (-g_G_);
+    if (!usable) {  // propagated at rest: zero rate (the bias estimate), no acceleration, no heading
+      const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
+      held.w_S = filter_.state().vec(b.bg);
+      held.f_S = filter_.state().quat(b.q).conjugate() * (-g_G_);
+      held.m_S.setConstant(std::numeric_limits<double>::quiet_NaN());
     }
     FrameSample& prev = previous_[static_cast<std::size_t>(i)];
-    if (!first_frame_) propagate(i, prev, held);  // the first frame is the initial state's time
+    if (!first_frame_) propagate(i, usable ? prev : held, held, !usable);  // the first frame: the initial state's time
     prev = held;
   }
   ++counters_.frames;
@@ -262,6 +289,19 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     const eskf::Measurement<3> meas = link_measurement(*layout_, link, filter_.state(), blocks_, std::sqrt(var));
     if (filter_.update(ch_link_, meas).accepted()) ++counters_.link_updates;
     else ++counters_.link_rejected;
+  }
+
+  // Inclination from gravity.
+  if (params_.gravity_sigma > 0.0) {
+    for (int i = 0; i < n; ++i) {
+      const GravityLowPass& g = gravity_[static_cast<std::size_t>(i)];
+      if (!g.started || !estimates_[static_cast<std::size_t>(i)].valid) continue;
+      const Vector3d f_lp_S = g.q_IS.conjugate() * g.f_lp_I;
+      const eskf::Measurement<3> meas = ahrs::gravity_measurement(
+          filter_.state(), blocks_[static_cast<std::size_t>(i)].q, f_lp_S, params_.gravity_mps2, params_.gravity_sigma);
+      if (filter_.update(ch_gravity_, meas).accepted()) ++counters_.gravity_updates;
+      else ++counters_.gravity_rejected;
+    }
   }
 
   // Contacts.

@@ -15,6 +15,8 @@
 //     their inclination and heading observable from accelerations;
 //   contacts: for each landmark the caller reports in contact, the landmark's velocity is zero and it stays at its
 //     touch-down point (position pin), or at a height only;
+//   gravity: each sensor's accelerometer low-passed in its gyro-only quasi-inertial frame (external accelerations
+//     average out, gravity stays), rotated back into S: R_GS f_lp_S = g e_z (engine/ahrs/ahrs_measurements.h);
 //   heading (magnetometer, optional): the horizontal field direction of each sensor whose field agrees with the
 //     calibration's reference in magnitude and dip (else the sample is flagged disturbed and not used), chi^2-gated.
 // Covariance: `dense` keeps every cross-sensor covariance (the reference), `per_sensor` keeps it block-diagonal by
@@ -56,13 +58,22 @@ struct BodyFilterParams {
   double contact_velocity_sigma = 0.1;   // m/s, zero velocity of a landmark in contact (a foot rolls over its heel)
   double contact_position_sigma = 0.03;  // m, horizontal pin at the touch-down point (the roll moves it by cm)
   double contact_height_sigma = 0.005;   // m, the contact surface height
+  // Inclination from gravity (the idea of the single-sensor engine: the accelerometer low-passed in a gyro-only
+  // quasi-inertial frame, where external accelerations average out; engine/ahrs/ahrs.h).
+  double gravity_lp_tau_s = 3.0;         // s, the low-pass time constant
+  double gravity_sigma = 0.5;            // m/s^2, noise of the low-passed specific force (0: off)
   // Magnetometer.
   bool use_magnetometer = true;
   double heading_sigma = 0.05;            // rad, per sensor and correction
   double mag_norm_tolerance = 0.08;       // relative deviation of |m| from the reference: disturbed beyond
-  double mag_dip_tolerance = 0.07;        // rad, deviation of the dip angle: disturbed beyond
+  double mag_dip_tolerance = 0.12;        // rad, deviation of the dip angle: disturbed beyond (it includes the
+                                          // estimate's own tilt error, so not tighter than a few degrees)
   double heading_gate_probability = 0.999;  // chi^2 gate of the heading update
   double gravity_mps2 = 9.81;
+  // A sensor without a sample (dropout) is propagated at rest (zero rate, no acceleration) with its uncertainty
+  // growing at these rates, so that the joint links carry its segment and it pushes nothing.
+  double dropout_orientation_rw = 0.5;  // rad/sqrt(s)
+  double dropout_velocity_rw = 0.5;     // m/s/sqrt(s)
 };
 const config::Schema<BodyFilterParams>& body_filter_schema();
 std::string validate(const BodyFilterParams& p);
@@ -105,6 +116,7 @@ struct BodyFilterCounters {
   std::uint64_t link_updates = 0, link_rejected = 0;
   std::uint64_t contact_updates = 0, contact_rejected = 0;
   std::uint64_t heading_updates = 0, heading_gated = 0, heading_disturbed = 0;
+  std::uint64_t gravity_updates = 0, gravity_rejected = 0;
   std::uint64_t dropped_samples = 0;
 };
 
@@ -138,7 +150,7 @@ class BodyFilter {
     Eigen::Matrix<double, 12, 12> Phi = Eigen::Matrix<double, 12, 12>::Identity();
     Eigen::Matrix<double, 12, 12> Q = Eigen::Matrix<double, 12, 12>::Zero();
   };
-  void propagate(int i, const FrameSample& prev, const FrameSample& sample);
+  void propagate(int i, const FrameSample& prev, const FrameSample& sample, bool dropout);
   void correct(std::span<const ContactConstraint> contacts);
   void refresh_estimates();
 
@@ -152,8 +164,14 @@ class BodyFilter {
   std::vector<SensorEstimate> estimates_;
   std::vector<FrameSample> last_;      // the last valid sample per sensor (a dropout repeats it)
   std::vector<FrameSample> previous_;  // the sample used at the previous frame
+  struct GravityLowPass {
+    Eigen::Quaterniond q_IS = Eigen::Quaterniond::Identity();  // gyro-only orientation in a quasi-inertial frame I
+    Eigen::Vector3d f_lp_I = Eigen::Vector3d::Zero();          // low-passed specific force in I
+    bool started = false;
+  };
+  std::vector<GravityLowPass> gravity_;
   std::optional<MagReference> mag_;
-  eskf::ChannelId ch_link_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_;
+  eskf::ChannelId ch_link_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_, ch_gravity_;
   std::vector<std::pair<int, Eigen::Vector3d>> lever_cache_;  // per landmark: sensor and l_S (sensor -1: none)
   eskf::Transition transition_;
   BodyFilterCounters counters_;

@@ -167,7 +167,9 @@ TEST_F(SimulationTest, IdealSensorsRecordTheirTruth) {
       ASSERT_EQ(r.samples.at(st.name)[k].t, t.samples.at("sensor_" + site)[k].t);
       for (int c = 0; c < 9; ++c) ASSERT_EQ(m[k][static_cast<std::size_t>(c)], tr[k][static_cast<std::size_t>(10 + c)]) << site;
       const double f = std::hypot(m[k][3], m[k][4], m[k][5]);
-      if (r.samples.at(st.name)[k].t < Timestamp::from_seconds(2.9)) EXPECT_NEAR(f, 9.81, 1e-9) << site;
+      if (r.samples.at(st.name)[k].t < Timestamp::from_seconds(2.9)) {
+        EXPECT_NEAR(f, 9.81, 1e-9) << site;
+      }
       EXPECT_NEAR(std::hypot(m[k][6], m[k][7], m[k][8]), 48.5, 1e-9) << site;  // the default earth field, uT
     }
     ++checked;
