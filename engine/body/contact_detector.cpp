@@ -83,7 +83,10 @@ const config::Schema<ContactDetectorParams>& contact_detector_schema() {
           .add("p_off", &P::p_off, "1", "a contact ends when the probability falls below this (< p_on)", {0.0, 1.0})
           .add("min_duration_s", &P::min_duration_s, "s", "shortest contact (unless it slips or drops out)",
                {0.0, 10.0})
-          .add("speed_scale_mps", &P::speed_scale_mps, "m/s", "site speed with likelihood 1/2", kPositive)
+          .add("speed_scale_mps", &P::speed_scale_mps, "m/s", "site speed with likelihood 1/2 (0: speed not used)",
+               {0.0, 100.0})
+          .add("rate_scale_radps", &P::rate_scale_radps, "rad/s",
+               "angular rate of the site's segment with likelihood 1/2 (0: not used)", {0.0, 100.0})
           .add("acc_scale_mps2", &P::acc_scale_mps2, "m/s^2", "site acceleration (gravity excluded) with likelihood 1/2",
                kPositive)
           .add("height_scale_m", &P::height_scale_m, "m", "flat_floor: height above the lowest site with likelihood 1/2",
@@ -416,7 +419,10 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
         }
         break;
     }
-    c.probability = small(c.v_G.norm(), p.speed_scale_mps) * small(c.a_G.norm(), p.acc_scale_mps2) * l_surface;
+    const io::SegmentKinematics& seg = segments[site.segment.slot()];
+    const double l_speed = p.speed_scale_mps > 0.0 ? small(c.v_G.norm(), p.speed_scale_mps) : 1.0;
+    const double l_rate = p.rate_scale_radps > 0.0 ? small(seg.w_G.norm(), p.rate_scale_radps) : 1.0;
+    c.probability = l_speed * l_rate * small(c.a_G.norm(), p.acc_scale_mps2) * l_surface;
   }
 
   // Decisions (hysteresis, minimum duration, slip, drop-out).

@@ -58,8 +58,12 @@ struct ContactDetectorParams {
   double p_on = 0.6;                    // a contact starts at P >= p_on
   double p_off = 0.3;                   // ... and ends below p_off (< p_on)
   double min_duration_s = 0.1;          // s, a contact lasts at least this long (unless it slips or drops out)
-  double speed_scale_mps = 0.3;         // m/s, L = 1/2 at this site speed
-  double acc_scale_mps2 = 8.0;          // m/s^2, L = 1/2 at this site acceleration (free fall: 9.81)
+  // m/s, L = 1/2 at this site speed; 0 = speed not used. The speed of an inertial estimate drifts with its
+  // velocity error, which is what contacts are there to remove: a drifting body would never look still, and its
+  // drift would never be corrected. Off by default: the drift-free angular rate and acceleration decide.
+  double speed_scale_mps = 0.0;
+  double rate_scale_radps = 2.0;        // rad/s, L = 1/2 at this segment angular rate; 0 = not used
+  double acc_scale_mps2 = 5.0;          // m/s^2, L = 1/2 at this site acceleration (free fall: 9.81 gives 0.06)
   double height_scale_m = 0.04;         // m, flat_floor: L = 1/2 this far above the lowest site
   double band_m = 0.06;                 // m, flat_floor: only sites within this of the lowest can be in contact
   double floor_tolerance_m = 0.10;      // m, flat_floor: L = 1/2 when the lowest site is this far above the floor
