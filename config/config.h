@@ -65,6 +65,10 @@ struct Range {
 // The candidate closest to `name` by edit distance, or "" when none is close (at most max(2, |name|/3) edits):
 // the "did you mean" of every error message about a misspelt key or name.
 std::string closest_match(std::string_view name, const std::vector<std::string>& candidates);
+// The same as a message tail: "; did you mean 'x'?", or "" when nothing is close.
+std::string did_you_mean(std::string_view name, const std::vector<std::string>& candidates);
+// Names joined by ", " (for "valid names: a, b, c" in messages).
+std::string join_names(const std::vector<std::string>& names);
 
 // Parses a whole YAML text with one document (syntax error -> ConfigError with the file, line and column). The
 // document must be a map; an empty file or one with only comments is an error (write `{}` for "all defaults").

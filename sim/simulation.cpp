@@ -157,8 +157,8 @@ SimulationSummary simulate(const SimulationSpec& spec, const std::string& record
   if (!spec.aiding.empty()) aiding_config = aiding::load_aiding_preset(spec.aiding);
   const aiding::AidingScene aiding_scene = scene.aiding_scene();
   std::vector<aiding::SimSeries> aiding_series;
-  const auto append = [&](std::vector<aiding::SimSeries> more) {
-    for (aiding::SimSeries& s : more) aiding_series.push_back(std::move(s));
+  const auto append = [&](std::vector<aiding::SimSeries> series) {
+    for (aiding::SimSeries& s : series) aiding_series.push_back(std::move(s));
   };
   if (aiding_config.gnss.enabled) {
     aiding_series.push_back(aiding::generate_gnss(session, aiding_config, aiding_scene, spec.seed));

@@ -62,17 +62,6 @@ model::SourceLocation where(const std::string& file, const YAML::Node& at, const
   throw ConfigError(w.file, w.line, w.column, w.key, message);
 }
 
-std::string join(const std::vector<std::string>& items) {
-  std::string s;
-  for (std::size_t i = 0; i < items.size(); ++i) s += (i ? ", " : "") + items[i];
-  return s;
-}
-
-std::string suggestion(const std::string& name, const std::vector<std::string>& candidates) {
-  const std::string best = config::closest_match(name, candidates);
-  return best.empty() ? "" : fmt::format("; did you mean '{}'?", best);
-}
-
 class MappingReader {
  public:
   explicit MappingReader(std::string file) : file_(std::move(file)) {}
@@ -117,7 +106,7 @@ class MappingReader {
       if (dup != seen.end()) fail(at(kv.first, key), fmt::format("duplicate key (first given on line {})", dup->second));
       seen.emplace_back(name, kv.first.Mark().line + 1);
       if (std::find(known.begin(), known.end(), name) == known.end()) {
-        fail(at(kv.first, key), "unknown key" + suggestion(name, known) + " (known keys: " + join(known) + ")");
+        fail(at(kv.first, key), "unknown key" + config::did_you_mean(name, known) + " (known keys: " + config::join_names(known) + ")");
       }
       if (kv.second.IsNull()) fail(at(kv.first, key), "no value given");
     }
@@ -197,7 +186,7 @@ class MappingReader {
     if (!v || !v.IsScalar()) return;
     if (std::find(choices.begin(), choices.end(), v.Scalar()) != choices.end()) return;
     fail(at(v, sub("source", key)),
-         fmt::format("value '{}' is not one of: {}{}", v.Scalar(), join(choices), suggestion(v.Scalar(), choices)));
+         fmt::format("value '{}' is not one of: {}{}", v.Scalar(), config::join_names(choices), config::did_you_mean(v.Scalar(), choices)));
   }
 
   void read_pose(const YAML::Node& node) {
@@ -324,7 +313,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
       std::string names = "'" + r.name + "'";
       for (const std::string& a : r.alternatives) names += " or '" + a + "'";
       fail(r.where, fmt::format("joint {} is not in the BVH '{}'{}", names, clip.source,
-                                suggestion(r.name, joint_names)));
+                                config::did_you_mean(r.name, joint_names)));
     }
     return j;
   };
@@ -337,7 +326,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
     const auto s = model.find_segment(r.name);
     if (!s) {
       fail(r.where, fmt::format("segment '{}' is not in the model '{}'{}", r.name, model.name(),
-                                suggestion(r.name, segment_names)));
+                                config::did_you_mean(r.name, segment_names)));
     }
     return *s;
   };
@@ -347,7 +336,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
       const auto l = model.find_landmark(r.name);
       if (!l) {
         fail(r.where, fmt::format("landmark '{}' is not in the model '{}'{}", r.name, model.name(),
-                                  suggestion(r.name, landmark_names)));
+                                  config::did_you_mean(r.name, landmark_names)));
       }
       out.push_back(*l);
     }
@@ -371,7 +360,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
   }
   if (!missing.empty()) {
     fail(mapping.segments_where,
-         fmt::format("no source for the model segment(s) {} (every segment of '{}' needs one)", join(missing),
+         fmt::format("no source for the model segment(s) {} (every segment of '{}' needs one)", config::join_names(missing),
                      model.name()));
   }
   const BoundSegmentSource& root = b.segments.front();

@@ -37,17 +37,6 @@ model::SourceLocation location(const std::string& file, const YAML::Node& at, co
   throw ConfigError(w.file, w.line, w.column, w.key, message);
 }
 
-std::string join(const std::vector<std::string>& items) {
-  std::string s;
-  for (std::size_t i = 0; i < items.size(); ++i) s += (i ? ", " : "") + items[i];
-  return s;
-}
-
-std::string suggestion(const std::string& name, const std::vector<std::string>& candidates) {
-  const std::string best = config::closest_match(name, candidates);
-  return best.empty() ? "" : fmt::format("; did you mean '{}'?", best);
-}
-
 // The top-level keys of a schema: its dump read back (dump() promises that it loads back unchanged).
 std::vector<std::string> schema_keys() {
   std::ostringstream os;
@@ -146,7 +135,7 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
     const std::string full = dotted(prefix, key);
     if (std::find(known.begin(), known.end(), key) == known.end()) {
       fail(location(file, kv.first, full),
-           "unknown key" + suggestion(key, known) + fmt::format(" (known keys: {})", join(known)));
+           "unknown key" + config::did_you_mean(key, known) + fmt::format(" (known keys: {})", config::join_names(known)));
     }
     if (key == "landmarks" || key == "points") {
       const YAML::Node& v = kv.second;
@@ -234,7 +223,7 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
       const auto li = model.find_landmark(name);
       if (!li) {
         fail(where(config_, fmt::format("landmarks[{}]", i)),
-             fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(), suggestion(name, all)));
+             fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(), config::did_you_mean(name, all)));
       }
       listed[li->slot()] = true;
     }
@@ -252,7 +241,7 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
       for (const model::Landmark& l : model.landmarks()) names.push_back(l.name);
       fail(where(config_, "fixed"), fmt::format("'{}' is neither a segment nor a landmark of model '{}'{}",
                                                 config_.params.fixed, model.name(),
-                                                suggestion(config_.params.fixed, names)));
+                                                config::did_you_mean(config_.params.fixed, names)));
     }
   }
   if (fixed_segment) {

@@ -19,17 +19,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr Range kNonNegative{0.0, kInf};
 constexpr Range kProbability{0.0, 1.0};
 
-std::string join(const std::vector<std::string>& items) {
-  std::string s;
-  for (std::size_t i = 0; i < items.size(); ++i) s += (i ? ", " : "") + items[i];
-  return s;
-}
-
-std::string suggestion(const std::string& name, const std::vector<std::string>& candidates) {
-  const std::string best = config::closest_match(name, candidates);
-  return best.empty() ? "" : fmt::format("; did you mean '{}'?", best);
-}
-
 model::SourceLocation location(const std::string& file, const YAML::Node& at, const std::string& key) {
   const YAML::Mark m = at.IsDefined() ? at.Mark() : YAML::Mark::null_mark();
   if (m.is_null()) return {file, 0, 0, key};
@@ -90,7 +79,7 @@ class AidingReader {
       const std::string name = kv.first.Scalar();
       if (std::find(sections.begin(), sections.end(), name) == sections.end()) {
         fail(location(file_, kv.first, dotted(prefix, name)),
-             "unknown section" + suggestion(name, sections) + " (known sections: " + join(sections) + ")");
+             "unknown section" + config::did_you_mean(name, sections) + " (known sections: " + config::join_names(sections) + ")");
       }
       if (kv.second.IsNull()) fail(location(file_, kv.first, dotted(prefix, name)), "no value given");
     }
@@ -167,7 +156,7 @@ class AidingReader {
       }
       if (std::find(known.begin(), known.end(), key) == known.end()) {
         fail(location(file_, kv.first, dotted(full, key)),
-             "unknown key" + suggestion(key, known) + fmt::format(" (known keys in '{}': {})", full, join(known)));
+             "unknown key" + config::did_you_mean(key, known) + fmt::format(" (known keys in '{}': {})", full, config::join_names(known)));
       }
       scalars[kv.first] = kv.second;  // the key node itself: its mark stays for the schema's errors
     }
@@ -444,7 +433,7 @@ AidingConfig load_aiding_preset(const std::string& name_or_path) {
     const std::vector<std::string> names = aiding_preset_names();
     throw ConfigError(name_or_path, 0, 0, "",
                       fmt::format("no aiding preset '{}' in {}{} (available: {})", name_or_path, aiding_preset_dir(),
-                                  suggestion(name_or_path, names), join(names)));
+                                  config::did_you_mean(name_or_path, names), config::join_names(names)));
   }
   return load_aiding_file(path);
 }
@@ -482,7 +471,7 @@ model::SegmentIndex resolve_segment(const model::SkeletonModel& model, const Aid
   std::vector<std::string> names;
   for (const model::Segment& s : model.segments()) names.push_back(s.name);
   fail(config.where(key), fmt::format("unknown segment '{}' in model '{}'{}", name, model.name(),
-                                      suggestion(name, names)));
+                                      config::did_you_mean(name, names)));
 }
 
 model::LandmarkIndex resolve_landmark(const model::SkeletonModel& model, const AidingConfig& config,
@@ -491,7 +480,7 @@ model::LandmarkIndex resolve_landmark(const model::SkeletonModel& model, const A
   std::vector<std::string> names;
   for (const model::Landmark& l : model.landmarks()) names.push_back(l.name);
   fail(config.where(key), fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(),
-                                      suggestion(name, names)));
+                                      config::did_you_mean(name, names)));
 }
 
 ResolvedMount resolve_mount(const model::SkeletonModel& model, const AidingConfig& config, const std::string& key,

@@ -537,7 +537,7 @@ MagneticEnvironment load_magnetic_environment(const YAML::Node& node, const std:
     const std::string key = fmt::format("{}.disturbances[{}]", p, i);
     if (!n.IsMap()) fail(file, n, key, "expected a map with a `type:`");
     const YAML::Node type_node = n["type"];
-    if (!type_node.IsDefined()) fail(file, n, key + ".type", "missing required key (one of: " + suit_yaml::join(kTypes) + ")");
+    if (!type_node.IsDefined()) fail(file, n, key + ".type", "missing required key (one of: " + config::join_names(kTypes) + ")");
     const std::string type = read_string(file, type_node, key + ".type");
     std::string name;
     if (n["name"].IsDefined()) name = read_string(file, n["name"], key + ".name");
@@ -552,7 +552,7 @@ MagneticEnvironment load_magnetic_environment(const YAML::Node& node, const std:
     } else {
       fail(file, type_node, key + ".type",
            fmt::format("unknown disturbance type '{}'{} (known: {})", type, suit_yaml::did_you_mean(type, kTypes),
-                       suit_yaml::join(kTypes)));
+                       config::join_names(kTypes)));
     }
   }
   return env;
@@ -580,7 +580,7 @@ MagneticEnvironment load_magnetic_environment_file(const std::string& name_or_pa
       const auto names = magnetic_preset_names();
       throw config::ConfigError(name_or_path, 0, 0, "",
                                 fmt::format("no magnetic environment preset '{}'{} (available: {})", name_or_path,
-                                            suit_yaml::did_you_mean(name_or_path, names), suit_yaml::join(names)));
+                                            suit_yaml::did_you_mean(name_or_path, names), config::join_names(names)));
     }
   }
   const YAML::Node root = config::load_file(path);

@@ -23,7 +23,6 @@ namespace {
 using suit_yaml::check_map;
 using suit_yaml::did_you_mean;
 using suit_yaml::fail;
-using suit_yaml::join;
 using suit_yaml::read_double;
 using suit_yaml::read_string;
 using suit_yaml::read_vector3;
@@ -65,7 +64,7 @@ void read_sensors(const std::string& file, const YAML::Node& v, const model::Ske
       if (model.find_sensor_site(name)) hint = fmt::format("; a single site is written as a list: [{}]", name);
       fail(file, v, "sensors",
            fmt::format("unknown sensor set '{}' of model {}{} (sets: {}; or give a list of site names)", name,
-                       model.name(), hint, join(sets)));
+                       model.name(), hint, config::join_names(sets)));
     }
     c.sensor_set = name;
     c.sites = model.sensor_set(name);
@@ -81,7 +80,7 @@ void read_sensors(const std::string& file, const YAML::Node& v, const model::Ske
     if (!site) {
       fail(file, v[i], key,
            fmt::format("unknown sensor site '{}' of model {}{} (sites: {})", name, model.name(),
-                       did_you_mean(name, names), join(names)));
+                       did_you_mean(name, names), config::join_names(names)));
     }
     if (std::find(c.sites.begin(), c.sites.end(), *site) != c.sites.end()) {
       fail(file, v[i], key, fmt::format("sensor site '{}' is listed twice", name));
@@ -99,7 +98,7 @@ void read_override(const std::string& file, const YAML::Node& k, const YAML::Nod
   for (const auto s : c.sites) in_suit.push_back(model.sensor_site(s).name);
   if (!site || std::find(c.sites.begin(), c.sites.end(), *site) == c.sites.end()) {
     const std::string why = site ? "is a site of the model but not one of this suit's sensors" : "is no sensor site";
-    fail(file, k, p, fmt::format("'{}' {}{} (this suit: {})", name, why, did_you_mean(name, in_suit), join(in_suit)));
+    fail(file, k, p, fmt::format("'{}' {}{} (this suit: {})", name, why, did_you_mean(name, in_suit), config::join_names(in_suit)));
   }
   if (std::any_of(c.overrides.begin(), c.overrides.end(), [&](const SensorOverride& o) { return o.site == *site; })) {
     fail(file, k, p, "duplicate override");
@@ -215,7 +214,7 @@ SuitConfig load_suit_file(const std::string& name_or_path, const model::Skeleton
       const auto names = suit_preset_names();
       throw config::ConfigError(name_or_path, 0, 0, "",
                                 fmt::format("no suit preset '{}'{} in {} (available: {})", name_or_path,
-                                            did_you_mean(name_or_path, names), suit_preset_dir(), join(names)));
+                                            did_you_mean(name_or_path, names), suit_preset_dir(), config::join_names(names)));
     }
   }
   return load_suit(config::load_file(path), path, model);

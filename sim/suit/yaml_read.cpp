@@ -31,17 +31,6 @@ void fail(const std::string& file, const YAML::Node& at, const std::string& key,
   throw config::ConfigError(file, m.line + 1, m.column + 1, key, message);
 }
 
-std::string join(const std::vector<std::string>& items) {
-  std::string s;
-  for (std::size_t i = 0; i < items.size(); ++i) s += (i ? ", " : "") + items[i];
-  return s;
-}
-
-std::string did_you_mean(const std::string& name, const std::vector<std::string>& candidates) {
-  const std::string best = config::closest_match(name, candidates);
-  return best.empty() ? "" : fmt::format("; did you mean '{}'?", best);
-}
-
 void check_map(const std::string& file, const YAML::Node& node, const std::string& prefix,
                const std::vector<std::string>& known) {
   if (!node.IsMap()) fail(file, node, prefix, fmt::format("expected a map of key: value, got {}", describe(node)));
@@ -57,7 +46,7 @@ void check_map(const std::string& file, const YAML::Node& node, const std::strin
     if (std::find(known.begin(), known.end(), name) == known.end()) {
       const std::string where = prefix.empty() ? "" : fmt::format(" in '{}'", prefix);
       fail(file, k, key,
-           fmt::format("unknown key{} (known keys{}: {})", did_you_mean(name, known), where, join(known)));
+           fmt::format("unknown key{} (known keys{}: {})", config::did_you_mean(name, known), where, config::join_names(known)));
     }
     if (kv.second.IsNull()) fail(file, k, key, "no value given (remove the key to keep the default)");
   }

@@ -37,7 +37,6 @@ Eigen::Vector3d read_vector3(const std::string& file, const YAML::Node& v, const
 Eigen::Vector2d read_vector2(const std::string& file, const YAML::Node& v, const std::string& key,
                              const std::string& unit);
 // "; did you mean 'x'?" or "".
-std::string did_you_mean(const std::string& name, const std::vector<std::string>& candidates);
-std::string join(const std::vector<std::string>& items);
+using config::did_you_mean;  // config/config.h
 
 }  // namespace kt::sim::suit_yaml

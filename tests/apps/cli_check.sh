@@ -123,7 +123,8 @@ case "$check" in
     python3 -c "import json; d=json.load(open('$tmp/sum.json')); assert d['sensors'] == 17 and d['imu_samples'] > 30000 and d['realtime_factor'] > 0, d"
     "$kt" info "$tmp/a.ktr" --json > "$tmp/info.json"
     python3 -c "import json; d=json.load(open('$tmp/info.json')); s=[x for x in d['streams'] if x['type']=='imu']; assert len(s) == 17, len(s); assert [p['label'] for p in d['calibration_phases']] == ['npose', 'transition', 'motion'], d['calibration_phases']"
-    "$kt" info "$tmp/a_truth.ktr" | grep -q "truth"
+    "$kt" info "$tmp/a_truth.ktr" > "$tmp/info.txt"  # (not piped into grep -q: its early exit is a SIGPIPE)
+    grep -q "truth" "$tmp/info.txt"
     "$kt" evaluate body --truth "$tmp/a_truth.ktr" --est "$tmp/b_truth.ktr" --json "$tmp/m.json" > /dev/null
     python3 -c "import json; d=json.load(open('$tmp/m.json')); assert d['summary']['orientation_total_rmse_deg'] < 1e-9 and d['summary']['position_rmse_m'] < 1e-12, d['summary']"
     set +e
