@@ -30,6 +30,9 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
           .add("laxity_scale", &P::laxity_scale, "1", "multiplies every joint's position_sigma", {0.01, 100.0})
           .add("chain_sigma_per_m", &P::chain_sigma_per_m, "m/m",
                "added link laxity per metre of unsensored chain (non-uniform bending of spine and neck)", {0.0, 10.0})
+          .add("link_velocity_sigma", &P::link_velocity_sigma, "m/s", "velocity link noise (0: off)", {0.0, 100.0})
+          .add("chain_velocity_sigma_per_m", &P::chain_velocity_sigma_per_m, "m/s/m",
+               "added velocity link noise per metre of unsensored chain", {0.0, 100.0})
           .add("covariance", &P::covariance, "per_sensor: block-diagonal by sensor (fast); dense: full (reference)",
                {"per_sensor", "dense"})
           .add("init_orientation_sigma", &P::init_orientation_sigma, "rad", "initial orientation uncertainty",
@@ -112,6 +115,7 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
     filter_.set_covariance_groups(std::move(groups));
   }
   ch_link_ = filter_.add_channel("joint_link", 3, 0.0);
+  ch_link_v_ = filter_.add_channel("joint_link_velocity", 3, 0.0);
   ch_contact_v_ = filter_.add_channel("contact_velocity", 3, 0.0);
   ch_contact_p_ = filter_.add_channel("contact_position", 3, 0.0);
   ch_contact_h_ = filter_.add_channel("contact_height", 1, 0.0);
@@ -289,6 +293,14 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     const eskf::Measurement<3> meas = link_measurement(*layout_, link, filter_.state(), blocks_, std::sqrt(var));
     if (filter_.update(ch_link_, meas).accepted()) ++counters_.link_updates;
     else ++counters_.link_rejected;
+    if (params_.link_velocity_sigma > 0.0) {
+      gyro_.resize(static_cast<std::size_t>(n));
+      for (int i = 0; i < n; ++i) gyro_[static_cast<std::size_t>(i)] = last_[static_cast<std::size_t>(i)].w_S;
+      const double sv = std::hypot(params_.link_velocity_sigma, params_.chain_velocity_sigma_per_m * unsensored_m);
+      const eskf::Measurement<3> mv = link_velocity_measurement(*layout_, link, filter_.state(), blocks_, gyro_, sv);
+      if (filter_.update(ch_link_v_, mv).accepted()) ++counters_.link_velocity_updates;
+      else ++counters_.link_velocity_rejected;
+    }
   }
 
   // Inclination from gravity.

@@ -48,6 +48,10 @@ struct BodyFilterParams {
   // m per m: added laxity of a link for the unsensored (interpolated or rigid) part of its path. A real spine or
   // neck does not bend uniformly: the chain's end misses the uniform bend's by a fraction of the chain's length.
   double chain_sigma_per_m = 0.1;
+  // m/s: velocity links (the joint's velocity from either end agrees); what carries a foot's zero velocity in stance
+  // to the whole body. 0: off. Grows by chain_velocity_sigma_per_m per m of unsensored chain.
+  double link_velocity_sigma = 0.0;  // off by default: on the simulated walk it did not help yet (2.1 vs 1.6 deg)
+  double chain_velocity_sigma_per_m = 0.5;
   std::string covariance = "per_sensor";  // per_sensor | dense
   // Initial uncertainty (after calibration).
   double init_orientation_sigma = 0.03;  // rad
@@ -114,6 +118,7 @@ struct SensorEstimate {
 struct BodyFilterCounters {
   std::uint64_t frames = 0, corrections = 0;
   std::uint64_t link_updates = 0, link_rejected = 0;
+  std::uint64_t link_velocity_updates = 0, link_velocity_rejected = 0;
   std::uint64_t contact_updates = 0, contact_rejected = 0;
   std::uint64_t heading_updates = 0, heading_gated = 0, heading_disturbed = 0;
   std::uint64_t gravity_updates = 0, gravity_rejected = 0;
@@ -170,8 +175,9 @@ class BodyFilter {
     bool started = false;
   };
   std::vector<GravityLowPass> gravity_;
+  std::vector<Eigen::Vector3d> gyro_;  // scratch: the latest rates
   std::optional<MagReference> mag_;
-  eskf::ChannelId ch_link_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_, ch_gravity_;
+  eskf::ChannelId ch_link_, ch_link_v_, ch_contact_v_, ch_contact_p_, ch_contact_h_, ch_heading_, ch_gravity_;
   std::vector<std::pair<int, Eigen::Vector3d>> lever_cache_;  // per landmark: sensor and l_S (sensor -1: none)
   eskf::Transition transition_;
   BodyFilterCounters counters_;

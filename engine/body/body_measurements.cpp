@@ -114,6 +114,69 @@ eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink
   return m;
 }
 
+eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const SensorLink& link,
+                                               const eskf::State& state, std::span<const SensorBlocks> blocks,
+                                               std::span<const Vector3d> gyro_S, double sigma_mps) {
+  std::vector<Quaterniond> q_GS(blocks.size());
+  for (const int s : link.sensors) q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  for (const int s : {link.sensor_a, link.sensor_b}) {
+    q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  }
+  const auto w_S = [&](int s) {
+    return Vector3d(gyro_S[static_cast<std::size_t>(s)] - Vector3d(state.vec(blocks[static_cast<std::size_t>(s)].bg)));
+  };
+  ThetaJacobians Jq;
+  std::array<std::pair<int, Matrix3d>, 8> Jb{};
+  int nb = 0;
+  const auto add_b = [&](int s, const Matrix3d& M) {
+    for (int i = 0; i < nb; ++i) {
+      if (Jb[static_cast<std::size_t>(i)].first == s) {
+        Jb[static_cast<std::size_t>(i)].second += M;
+        return;
+      }
+    }
+    Jb[static_cast<std::size_t>(nb++)] = {s, M};
+  };
+  // The velocity term w_X x R_X u of a vector u fixed in segment X, times `sign`, added to h, with its Jacobians.
+  Vector3d h = Vector3d::Zero();
+  const auto lever = [&](model::SegmentIndex X, const Vector3d& u, double sign) {
+    const SegmentRule& r = layout.rule(X);
+    if (r.rule == OrientationRule::kInterpolated) {
+      const SegmentOrientation o = segment_orientation(layout, X, q_GS);
+      const Vector3d w = (1.0 - r.alpha) * (q_GS[static_cast<std::size_t>(r.sensor)] * w_S(r.sensor)) +
+                         r.alpha * (q_GS[static_cast<std::size_t>(r.sensor_b)] * w_S(r.sensor_b));
+      h += sign * w.cross(o.q_GB * u);
+      return;
+    }
+    const int s = r.sensor;
+    const Matrix3d R = q_GS[static_cast<std::size_t>(s)].toRotationMatrix();
+    const Vector3d u_S = layout.sensor(s).q_BS.conjugate() * u;
+    const Vector3d c = w_S(s).cross(u_S);
+    h += sign * (R * c);
+    Jq.add(s, -sign * R * skew(c));
+    add_b(s, sign * R * skew(u_S));  // d(w x u)/d(b) = [u]x
+  };
+  const SensorAlignment& A = layout.sensor(link.sensor_a);
+  const SensorAlignment& B = layout.sensor(link.sensor_b);
+  h += Vector3d(state.vec(blocks[static_cast<std::size_t>(link.sensor_b)].v));
+  lever(link.segment_b, B.r_B, -1.0);
+  h -= Vector3d(state.vec(blocks[static_cast<std::size_t>(link.sensor_a)].v));
+  lever(link.segment_a, A.r_B, 1.0);
+  for (const LinkStep& step : link.steps) lever(step.segment, step.offset_B, -step.sign);
+  eskf::Measurement<3> m;
+  m.residual = -h;
+  m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_b)].v, Matrix3d::Identity());
+  m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_a)].v, Matrix3d(-Matrix3d::Identity()));
+  for (int i = 0; i < Jq.n; ++i) {
+    m.add_jacobian(blocks[static_cast<std::size_t>(Jq.sensor[static_cast<std::size_t>(i)])].q, Jq.J[static_cast<std::size_t>(i)]);
+  }
+  for (int i = 0; i < nb; ++i) {
+    m.add_jacobian(blocks[static_cast<std::size_t>(Jb[static_cast<std::size_t>(i)].first)].bg, Jb[static_cast<std::size_t>(i)].second);
+  }
+  m.noise = sigma_mps * sigma_mps * Matrix3d::Identity();
+  return m;
+}
+
 bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Vector3d& l_S) {
   const model::SkeletonModel& m = layout.model();
   const model::Landmark& L = m.landmark(landmark);

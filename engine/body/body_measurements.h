@@ -60,6 +60,17 @@ void read_orientations(const eskf::State& state, std::span<const SensorBlocks> b
 eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink& link, const eskf::State& state,
                                       std::span<const SensorBlocks> blocks, double sigma_m);
 
+// Velocity link: the far segment's origin moves with the same velocity seen from either end,
+//   h = (v_b - w_B x R_B r_b) - (v_a - w_A x R_A r_a + sum_steps sign w_k x R_k o_k) = 0,
+// with each segment's global rate from its rule (sensored: R_GS (w_S - b_g); interpolated: the alpha mix; rigid: its
+// reference's). Jacobians: exact in v, b_g and the orientations of sensored and rigid segments (w x R u =
+// R_GS (w_S x R_SB u) for a segment that moves with sensor s); the orientation dependence of the lever terms of
+// interpolated segments (second order: an orientation error times a rate times a lever arm) is left out, and so is
+// their bias dependence. gyro_S: every sensor's latest raw rate (suit order).
+eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const SensorLink& link,
+                                               const eskf::State& state, std::span<const SensorBlocks> blocks,
+                                               std::span<const Eigen::Vector3d> gyro_S, double sigma_mps);
+
 // The contact point of a landmark and its lever arm from a sensor, in the sensor frame: the landmark itself on a
 // sensored segment; for a landmark on an unsensored segment rigid to a sensored one (the toe tip on the rigid toe),
 // the joint where that rigid chain attaches (the ball of the foot: a real toe bends, the tip stays down while the

@@ -64,6 +64,26 @@ TEST(BodyMeasurements, LinkJacobiansForEveryLink) {
   }
 }
 
+// Velocity links: exact Jacobians on every link whose path has no interpolated segment (the documented
+// approximation drops the interpolated segments' second-order lever terms).
+TEST(BodyMeasurements, LinkVelocityJacobiansWithoutInterpolatedSegments) {
+  const Fixture f(7);
+  std::vector<Vector3d> gyro;
+  for (int i = 0; i < f.layout.sensor_count(); ++i) gyro.push_back(Vector3d(0.5 * i - 3.0, 1.0, -0.7 * (i % 3)));
+  int checked = 0;
+  for (const SensorLink& link : f.layout.links()) {
+    bool interpolated = false;
+    for (const LinkStep& st : link.steps) interpolated |= f.layout.rule(st.segment).rule == OrientationRule::kInterpolated;
+    if (interpolated) continue;
+    EXPECT_TRUE(test::expect_measurement_jacobian(
+        f.state,
+        [&](const eskf::State& s) { return link_velocity_measurement(f.layout, link, s, f.blocks, gyro, 0.05); }, 1e-7))
+        << human23().segment(link.segment_a).name << " - " << human23().segment(link.segment_b).name;
+    ++checked;
+  }
+  EXPECT_GE(checked, 12);  // the limbs; the spine and neck links are interpolated
+}
+
 // In a consistent pose (every sensor where the model puts it) every link's residual is zero.
 TEST(BodyMeasurements, LinksAreSatisfiedByAConsistentPose) {
   Fixture f(2);
