@@ -2,8 +2,8 @@
 // tracked, and scored against the simulator's truth with eval::evaluate_body.
 //
 // The figures the tolerances guard (measured when the test was written, this build):
-//   ideal sensors, per_sensor covariance: the 17 sensored segments' orientation RMSE 0.94 deg; dense 1.91 deg;
-//   Xsens MTx errors with 3 deg random mounting misalignment: 1.4 deg.
+//   ideal sensors, per_sensor covariance: the 17 sensored segments' orientation RMSE 1.23 deg; dense 1.92 deg;
+//   Xsens MTx errors with 3 deg random mounting misalignment: 1.29 deg; the forearm out for 1 s: the others 1.26.
 // The guards sit at about twice those: a regression of the filter, the calibration or the outputs (a frame late, a
 // wrong lever arm, a sign) costs several degrees. Unsensored segments (spine, neck, toes) are inferred by the model
 // and are not what these guard.
