@@ -253,4 +253,14 @@ std::vector<DimensionValue> resolve_dimensions(const std::vector<DimensionRule>&
   return out;
 }
 
+SourceLocation source_location(const std::string& file, const YAML::Node& at, const std::string& key) {
+  const YAML::Mark m = at.IsDefined() ? at.Mark() : YAML::Mark::null_mark();
+  if (m.is_null()) return {file, 0, 0, key};
+  return {file, m.line + 1, m.column + 1, key};
+}
+
+void throw_config_error(const SourceLocation& w, const std::string& message) {
+  throw config::ConfigError(w.file, w.line, w.column, w.key, message);
+}
+
 }  // namespace kt::model

@@ -9,6 +9,8 @@
 // regression of every dimension that lists it under `measured:`; when several are listed, the first one given wins.
 // Values are small arithmetic expressions (numbers, names, + - * /, parentheses, sqrt()), evaluated once when the
 // model is loaded: nothing here runs per frame. The coefficients live in the YAML, never in C++.
+#include <yaml-cpp/yaml.h>
+
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -53,6 +55,10 @@ struct SourceLocation {
   int column = 0;  // 1-based; 0 unknown
   std::string key;
 };
+
+// The location of a YAML node (line and column 1-based; 0 when the node has no mark), and the ConfigError there.
+SourceLocation source_location(const std::string& file, const YAML::Node& at, const std::string& key);
+[[noreturn]] void throw_config_error(const SourceLocation& where, const std::string& message);
 
 // "Use measurement M, through `expression` (in which the name M is the measured value)".
 struct MeasuredOverride {

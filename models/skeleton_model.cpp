@@ -847,6 +847,25 @@ ReferencePose reference_pose(const SkeletonModel& model, double heading_rad, con
   return r;
 }
 
+ReferencePose calibration_pose(const SkeletonModel& model, std::string_view pose, double heading_rad,
+                               const Eigen::Vector3d& p_G_floor) {
+  ReferencePose rp = reference_pose(model, heading_rad, p_G_floor);
+  if (pose == "npose") return rp;
+  if (pose != "tpose") {
+    throw std::invalid_argument(fmt::format("calibration pose '{}': expected npose or tpose", pose));
+  }
+  for (const auto& [name, angle] :
+       {std::pair{"RightUpperArm", -0.5 * std::numbers::pi}, std::pair{"LeftUpperArm", 0.5 * std::numbers::pi}}) {
+    const std::optional<SegmentIndex> seg = model.find_segment(name);
+    if (!seg) {
+      throw std::invalid_argument(fmt::format("a tpose needs the segment {}, which model {} lacks", name, model.name()));
+    }
+    Eigen::Quaterniond& q = rp.q_parent_child[seg->slot()];
+    q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitX()))).normalized();
+  }
+  return rp;
+}
+
 void forward_kinematics(const SkeletonModel& model, const Eigen::Vector3d& p_G_root,
                         const std::vector<Eigen::Quaterniond>& q_parent_child, PoseData& out) {
   const std::size_t n = static_cast<std::size_t>(model.segment_count());

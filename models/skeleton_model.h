@@ -218,6 +218,12 @@ struct ReferencePose {
 };
 ReferencePose reference_pose(const SkeletonModel& model, double heading_rad = 0.0,
                              const Eigen::Vector3d& p_G_floor = Eigen::Vector3d::Zero());
+// The calibration poses: "npose" = the reference pose; "tpose" = the reference pose with the upper arms abducted
+// 90 deg about their X (forward) axes (right -90 deg, left +90 deg: the arm's -Y axis turns to +Z, the right, and to
+// -Z, the left). The one definition the simulator's sessions and the engine's calibration share.
+// std::invalid_argument for another name, or a tpose on a model without RightUpperArm and LeftUpperArm.
+ReferencePose calibration_pose(const SkeletonModel& model, std::string_view pose, double heading_rad = 0.0,
+                               const Eigen::Vector3d& p_G_floor = Eigen::Vector3d::Zero());
 
 // Forward kinematics. q_parent_child[i] is segment i's rotation relative to its parent (q_PC); for the root it is
 // the root's q_GB. p_G_root is the root origin in G. Throws std::invalid_argument when the size is not

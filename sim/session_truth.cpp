@@ -210,19 +210,11 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
 
   const bool calibrate = options_.calibration_pose != "none";
   if (calibrate) {
-    model::ReferencePose rp = model::reference_pose(m, src[0].heading0, src[0].o);
-    if (options_.calibration_pose == "tpose") {
-      // Abduction of the upper arms about their X (forward) axes: right -90 deg, left +90 deg (the arm's -Y axis
-      // turns to +Z, the right, and to -Z, the left): cmu_to_human23.yaml's calibration_pose.
-      for (const auto& [name, angle] : {std::pair{"RightUpperArm", -0.5 * kPi}, std::pair{"LeftUpperArm", 0.5 * kPi}}) {
-        const std::optional<model::SegmentIndex> seg = m.find_segment(name);
-        if (!seg) {
-          throw std::invalid_argument(
-              fmt::format("SessionTruth: a tpose needs the segment {}, which model {} lacks", name, m.name()));
-        }
-        Quaterniond& q = rp.q_parent_child[seg->slot()];
-        q = (q * Quaterniond(Eigen::AngleAxisd(angle, Vector3d::UnitX()))).normalized();
-      }
+    model::ReferencePose rp;
+    try {
+      rp = model::calibration_pose(m, options_.calibration_pose, src[0].heading0, src[0].o);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(std::string("SessionTruth: ") + e.what());
     }
     model::PoseData pose(m);
     model::forward_kinematics(m, rp.p_G_root, rp.q_parent_child, pose);

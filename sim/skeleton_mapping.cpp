@@ -52,16 +52,6 @@ const config::Schema<SourceSection>& source_schema() {
   return s;
 }
 
-model::SourceLocation where(const std::string& file, const YAML::Node& at, const std::string& key) {
-  const YAML::Mark m = at.IsDefined() ? at.Mark() : YAML::Mark::null_mark();
-  if (m.is_null()) return {file, 0, 0, key};
-  return {file, m.line + 1, m.column + 1, key};
-}
-
-[[noreturn]] void fail(const model::SourceLocation& w, const std::string& message) {
-  throw ConfigError(w.file, w.line, w.column, w.key, message);
-}
-
 class MappingReader {
  public:
   explicit MappingReader(std::string file) : file_(std::move(file)) {}
@@ -72,7 +62,7 @@ class MappingReader {
                {"description", "source", "calibration_pose"});
     const std::string version = scalar(root["format_version"], "format_version");
     if (version != std::to_string(kFormatVersion)) {
-      fail(at(root["format_version"], "format_version"),
+      model::throw_config_error(at(root["format_version"], "format_version"),
            fmt::format("unsupported format version '{}' (this build reads {})", version, kFormatVersion));
     }
     m_.file = file_;
@@ -88,14 +78,14 @@ class MappingReader {
   }
 
  private:
-  model::SourceLocation at(const YAML::Node& node, const std::string& key) const { return where(file_, node, key); }
+  model::SourceLocation at(const YAML::Node& node, const std::string& key) const { return model::source_location(file_, node, key); }
   static std::string sub(const std::string& prefix, const std::string& name) {
     return prefix.empty() ? name : prefix + "." + name;
   }
 
   void check_keys(const YAML::Node& node, const std::string& prefix, std::initializer_list<const char*> required,
                   std::initializer_list<const char*> optional) const {
-    if (!node.IsMap()) fail(at(node, prefix), "expected a map of key: value");
+    if (!node.IsMap()) model::throw_config_error(at(node, prefix), "expected a map of key: value");
     std::vector<std::string> known(required.begin(), required.end());
     known.insert(known.end(), optional.begin(), optional.end());
     std::vector<std::pair<std::string, int>> seen;
@@ -103,20 +93,20 @@ class MappingReader {
       const std::string name = scalar(kv.first, prefix);
       const std::string key = sub(prefix, name);
       const auto dup = std::find_if(seen.begin(), seen.end(), [&](const auto& s) { return s.first == name; });
-      if (dup != seen.end()) fail(at(kv.first, key), fmt::format("duplicate key (first given on line {})", dup->second));
+      if (dup != seen.end()) model::throw_config_error(at(kv.first, key), fmt::format("duplicate key (first given on line {})", dup->second));
       seen.emplace_back(name, kv.first.Mark().line + 1);
       if (std::find(known.begin(), known.end(), name) == known.end()) {
-        fail(at(kv.first, key), "unknown key" + config::did_you_mean(name, known) + " (known keys: " + config::join_names(known) + ")");
+        model::throw_config_error(at(kv.first, key), "unknown key" + config::did_you_mean(name, known) + " (known keys: " + config::join_names(known) + ")");
       }
-      if (kv.second.IsNull()) fail(at(kv.first, key), "no value given");
+      if (kv.second.IsNull()) model::throw_config_error(at(kv.first, key), "no value given");
     }
     for (const char* r : required) {
-      if (!node[r]) fail(at(node, sub(prefix, r)), "missing key (required)");
+      if (!node[r]) model::throw_config_error(at(node, sub(prefix, r)), "missing key (required)");
     }
   }
 
   std::string scalar(const YAML::Node& node, const std::string& key) const {
-    if (!node.IsScalar()) fail(at(node, key), "expected a single value (a scalar)");
+    if (!node.IsScalar()) model::throw_config_error(at(node, key), "expected a single value (a scalar)");
     return node.Scalar();
   }
 
@@ -126,7 +116,7 @@ class MappingReader {
   // A name, or a list of alternatives [first, second, ...].
   NameRef name_or_alternatives(const YAML::Node& node, const std::string& key) const {
     if (!node.IsSequence()) return name_ref(node, key);
-    if (node.size() == 0) fail(at(node, key), "expected a name or a list of alternative names");
+    if (node.size() == 0) model::throw_config_error(at(node, key), "expected a name or a list of alternative names");
     NameRef r = name_ref(node[0], key + "[0]");
     r.where = at(node, key);
     for (std::size_t i = 1; i < node.size(); ++i) r.alternatives.push_back(scalar(node[i], fmt::format("{}[{}]", key, i)));
@@ -141,14 +131,14 @@ class MappingReader {
       if (end == s.size() && std::isfinite(v) && node.Tag() != "!") return v;
     } catch (const std::exception&) {
     }
-    fail(at(node, key), fmt::format("expected a finite number, got '{}'", s));
+    model::throw_config_error(at(node, key), fmt::format("expected a finite number, got '{}'", s));
   }
 
   std::vector<NameRef> name_list(const YAML::Node& node, const std::string& key, std::size_t min_size,
                                  std::size_t max_size) const {
-    if (!node.IsSequence()) fail(at(node, key), "expected a list [a, b, ...]");
+    if (!node.IsSequence()) model::throw_config_error(at(node, key), "expected a list [a, b, ...]");
     if (node.size() < min_size || node.size() > max_size) {
-      fail(at(node, key), min_size == max_size ? fmt::format("expected {} names, got {}", min_size, node.size())
+      model::throw_config_error(at(node, key), min_size == max_size ? fmt::format("expected {} names, got {}", min_size, node.size())
                                                : fmt::format("expected {} to {} names, got {}", min_size, max_size,
                                                              node.size()));
     }
@@ -185,7 +175,7 @@ class MappingReader {
     const YAML::Node v = node[key];
     if (!v || !v.IsScalar()) return;
     if (std::find(choices.begin(), choices.end(), v.Scalar()) != choices.end()) return;
-    fail(at(v, sub("source", key)),
+    model::throw_config_error(at(v, sub("source", key)),
          fmt::format("value '{}' is not one of: {}{}", v.Scalar(), config::join_names(choices), config::did_you_mean(v.Scalar(), choices)));
   }
 
@@ -198,20 +188,20 @@ class MappingReader {
     m_.calibration_pose_name = scalar(node["name"], "calibration_pose.name");
     const YAML::Node& rot = node["rotations"];
     if (!rot) return;
-    if (!rot.IsMap()) fail(at(rot, "calibration_pose.rotations"), "expected a map of segment: {axis, angle_deg}");
+    if (!rot.IsMap()) model::throw_config_error(at(rot, "calibration_pose.rotations"), "expected a map of segment: {axis, angle_deg}");
     for (const auto& kv : rot) {
       const std::string seg = scalar(kv.first, "calibration_pose.rotations");
       const std::string key = "calibration_pose.rotations." + seg;
       check_keys(kv.second, key, {"axis", "angle_deg"}, {});
       const YAML::Node& ax = kv.second["axis"];
-      if (!ax.IsSequence() || ax.size() != 3) fail(at(ax, key + ".axis"), "expected 3 values [x, y, z]");
+      if (!ax.IsSequence() || ax.size() != 3) model::throw_config_error(at(ax, key + ".axis"), "expected 3 values [x, y, z]");
       Eigen::Vector3d axis;
       for (std::size_t i = 0; i < 3; ++i) {
         axis[static_cast<Eigen::Index>(i)] = number(ax[i], fmt::format("{}.axis[{}]", key, i));
       }
-      if (!(axis.norm() > 1e-9)) fail(at(ax, key + ".axis"), "the axis must not be zero");
+      if (!(axis.norm() > 1e-9)) model::throw_config_error(at(ax, key + ".axis"), "the axis must not be zero");
       const double deg = number(kv.second["angle_deg"], key + ".angle_deg");
-      if (std::abs(deg) > 360.0) fail(at(kv.second["angle_deg"], key + ".angle_deg"), "angle outside +-360 deg");
+      if (std::abs(deg) > 360.0) model::throw_config_error(at(kv.second["angle_deg"], key + ".angle_deg"), "angle outside +-360 deg");
       m_.calibration_pose.push_back({{seg, {}, at(kv.first, key)}, axis.normalized(), deg * kDegToRad});
     }
   }
@@ -220,7 +210,7 @@ class MappingReader {
     check_keys(node, "landmarks", {"floor", "hip_centres", "left", "right"}, {"head_top", "finger_tips"});
     if (node["head_top"]) m_.head_top = name_or_alternatives(node["head_top"], "landmarks.head_top");
     if (m_.height_from == HeightFrom::kHeadTop && m_.head_top.name.empty()) {
-      fail(at(node, "landmarks.head_top"), "missing key (required when source.height_from is head_top)");
+      model::throw_config_error(at(node, "landmarks.head_top"), "missing key (required when source.height_from is head_top)");
     }
     m_.floor = name_list(node["floor"], "landmarks.floor", 1, 16);
     if (node["finger_tips"]) m_.finger_tips = name_list(node["finger_tips"], "landmarks.finger_tips", 2, 2);
@@ -236,14 +226,14 @@ class MappingReader {
       m_.model_finger_tips = name_list(node["finger_tips"], "model_landmarks.finger_tips", 2, 2);
     }
     if (m_.model_finger_tips.size() != m_.finger_tips.size()) {
-      fail(at(node, "model_landmarks.finger_tips"),
+      model::throw_config_error(at(node, "model_landmarks.finger_tips"),
            "landmarks.finger_tips and model_landmarks.finger_tips must be given together");
     }
   }
 
   void read_segments(const YAML::Node& node) {
     m_.segments_where = at(node, "segments");
-    if (!node.IsMap()) fail(m_.segments_where, "expected a map of model segment: source joint");
+    if (!node.IsMap()) model::throw_config_error(m_.segments_where, "expected a map of model segment: source joint");
     for (const auto& kv : node) {
       SegmentSource s;
       s.segment = scalar(kv.first, "segments");
@@ -251,9 +241,9 @@ class MappingReader {
       s.where = at(kv.first, key);
       const auto dup = std::find_if(m_.segments.begin(), m_.segments.end(),
                                     [&](const SegmentSource& o) { return o.segment == s.segment; });
-      if (dup != m_.segments.end()) fail(s.where, fmt::format("duplicate key (first given on line {})", dup->where.line));
+      if (dup != m_.segments.end()) model::throw_config_error(s.where, fmt::format("duplicate key (first given on line {})", dup->where.line));
       const YAML::Node& v = kv.second;
-      if (v.IsNull()) fail(s.where, "no value given");
+      if (v.IsNull()) model::throw_config_error(s.where, "no value given");
       if (v.IsScalar()) {
         s.joint = name_ref(v, key);
       } else {
@@ -263,7 +253,7 @@ class MappingReader {
         s.joint_b = pair[1];
         s.fraction = number(v["fraction"], key + ".fraction");
         if (s.fraction < 0.0 || s.fraction > 1.0) {
-          fail(at(v["fraction"], key + ".fraction"), fmt::format("fraction {} outside [0, 1]", s.fraction));
+          model::throw_config_error(at(v["fraction"], key + ".fraction"), fmt::format("fraction {} outside [0, 1]", s.fraction));
         }
       }
       m_.segments.push_back(std::move(s));
@@ -312,7 +302,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
     if (j < 0) {
       std::string names = "'" + r.name + "'";
       for (const std::string& a : r.alternatives) names += " or '" + a + "'";
-      fail(r.where, fmt::format("joint {} is not in the BVH '{}'{}", names, clip.source,
+      model::throw_config_error(r.where, fmt::format("joint {} is not in the BVH '{}'{}", names, clip.source,
                                 config::did_you_mean(r.name, joint_names)));
     }
     return j;
@@ -325,7 +315,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
   const auto segment = [&](const NameRef& r) {
     const auto s = model.find_segment(r.name);
     if (!s) {
-      fail(r.where, fmt::format("segment '{}' is not in the model '{}'{}", r.name, model.name(),
+      model::throw_config_error(r.where, fmt::format("segment '{}' is not in the model '{}'{}", r.name, model.name(),
                                 config::did_you_mean(r.name, segment_names)));
     }
     return *s;
@@ -335,7 +325,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
     for (const NameRef& r : refs) {
       const auto l = model.find_landmark(r.name);
       if (!l) {
-        fail(r.where, fmt::format("landmark '{}' is not in the model '{}'{}", r.name, model.name(),
+        model::throw_config_error(r.where, fmt::format("landmark '{}' is not in the model '{}'{}", r.name, model.name(),
                                   config::did_you_mean(r.name, landmark_names)));
       }
       out.push_back(*l);
@@ -359,7 +349,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
     if (!mapped[i]) missing.push_back(segment_names[i]);
   }
   if (!missing.empty()) {
-    fail(mapping.segments_where,
+    model::throw_config_error(mapping.segments_where,
          fmt::format("no source for the model segment(s) {} (every segment of '{}' needs one)", config::join_names(missing),
                      model.name()));
   }
@@ -367,7 +357,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
   if (root.joint_b >= 0) {
     const auto it = std::find_if(mapping.segments.begin(), mapping.segments.end(),
                                  [&](const SegmentSource& s) { return s.segment == segment_names.front(); });
-    fail(it->where, fmt::format("the root segment '{}' must map to one joint (its position places the model)",
+    model::throw_config_error(it->where, fmt::format("the root segment '{}' must map to one joint (its position places the model)",
                                 segment_names.front()));
   }
   b.root_joint = root.joint;
@@ -386,7 +376,7 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
 
   const int frames = clip.frame_count();
   if (mapping.calibration_frame >= frames) {
-    fail({mapping.source_where.file, mapping.source_where.line, mapping.source_where.column, "source.calibration_frame"},
+    model::throw_config_error({mapping.source_where.file, mapping.source_where.line, mapping.source_where.column, "source.calibration_frame"},
          fmt::format("calibration frame {} is past the end of '{}' ({} frames)", mapping.calibration_frame,
                      clip.source, frames));
   }

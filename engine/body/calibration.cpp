@@ -122,18 +122,11 @@ std::optional<CalibrationPose> parse_calibration_pose(std::string_view text) {
 
 std::vector<Quaterniond> pose_orientations(const model::SkeletonModel& model, CalibrationPose pose,
                                            double heading_rad) {
-  model::ReferencePose rp = model::reference_pose(model, heading_rad);
-  if (pose == CalibrationPose::kTPose) {
-    // The T-pose of sim/session_truth.cpp: the upper arms abducted about their X (forward) axes.
-    for (const auto& [name, angle] : {std::pair{"RightUpperArm", -0.5 * kPi}, std::pair{"LeftUpperArm", 0.5 * kPi}}) {
-      const std::optional<model::SegmentIndex> seg = model.find_segment(name);
-      if (!seg) {
-        throw std::invalid_argument(
-            fmt::format("calibration: a tpose needs the segment {}, which model {} lacks", name, model.name()));
-      }
-      Quaterniond& q = rp.q_parent_child[seg->slot()];
-      q = (q * Quaterniond(Eigen::AngleAxisd(angle, Vector3d::UnitX()))).normalized();
-    }
+  model::ReferencePose rp;
+  try {
+    rp = model::calibration_pose(model, to_string(pose), heading_rad);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("calibration: ") + e.what());
   }
   model::PoseData data(model);
   model::forward_kinematics(model, rp.p_G_root, rp.q_parent_child, data);

@@ -27,16 +27,6 @@ std::string dotted(const std::string& prefix, const std::string& key) {
   return prefix.empty() ? key : prefix + "." + key;
 }
 
-model::SourceLocation location(const std::string& file, const YAML::Node& at, const std::string& key) {
-  const YAML::Mark m = at.IsDefined() ? at.Mark() : YAML::Mark::null_mark();
-  if (m.is_null()) return {file, 0, 0, key};
-  return {file, m.line + 1, m.column + 1, key};
-}
-
-[[noreturn]] void fail(const model::SourceLocation& w, const std::string& message) {
-  throw ConfigError(w.file, w.line, w.column, w.key, message);
-}
-
 // The top-level keys of a schema: its dump read back (dump() promises that it loads back unchanged).
 std::vector<std::string> schema_keys() {
   std::ostringstream os;
@@ -124,7 +114,7 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
   ContactDetectorConfig out;
   out.file = file;
   if (!node.IsDefined()) return out;
-  if (!node.IsMap()) fail(location(file, node, prefix), "expected a section (a map of key: value)");
+  if (!node.IsMap()) model::throw_config_error(model::source_location(file, node, prefix), "expected a section (a map of key: value)");
   std::vector<std::string> known = schema_keys();
   known.push_back("landmarks");
   known.push_back("points");
@@ -134,23 +124,23 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
     const std::string key = kv.first.Scalar();
     const std::string full = dotted(prefix, key);
     if (std::find(known.begin(), known.end(), key) == known.end()) {
-      fail(location(file, kv.first, full),
+      model::throw_config_error(model::source_location(file, kv.first, full),
            "unknown key" + config::did_you_mean(key, known) + fmt::format(" (known keys: {})", config::join_names(known)));
     }
     if (key == "landmarks" || key == "points") {
       const YAML::Node& v = kv.second;
-      if (v.IsNull()) fail(location(file, kv.first, full), "no value given");
-      if (!v.IsSequence()) fail(location(file, v, full), "expected a list [ ... ]");
+      if (v.IsNull()) model::throw_config_error(model::source_location(file, kv.first, full), "no value given");
+      if (!v.IsSequence()) model::throw_config_error(model::source_location(file, v, full), "expected a list [ ... ]");
       if (key == "landmarks") {
         std::vector<std::string> names;
         for (std::size_t i = 0; i < v.size(); ++i) {
           const std::string k = fmt::format("{}[{}]", full, i);
-          if (!v[i].IsScalar()) fail(location(file, v[i], k), "expected a landmark name");
+          if (!v[i].IsScalar()) model::throw_config_error(model::source_location(file, v[i], k), "expected a landmark name");
           if (std::find(names.begin(), names.end(), v[i].Scalar()) != names.end()) {
-            fail(location(file, v[i], k), fmt::format("duplicate landmark '{}'", v[i].Scalar()));
+            model::throw_config_error(model::source_location(file, v[i], k), fmt::format("duplicate landmark '{}'", v[i].Scalar()));
           }
           names.push_back(v[i].Scalar());
-          out.locations.emplace_back(fmt::format("landmarks[{}]", i), location(file, v[i], k));
+          out.locations.emplace_back(fmt::format("landmarks[{}]", i), model::source_location(file, v[i], k));
         }
         out.landmarks = std::move(names);
       } else {
@@ -167,7 +157,7 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
           try {
             point_schema.load(m, p, file, "");
           } catch (const ConfigError& e) {
-            fail(location(file, v[i], k), "expected [x, y, z] in m: " + e.message());
+            model::throw_config_error(model::source_location(file, v[i], k), "expected [x, y, z] in m: " + e.message());
           }
           out.points.push_back(p.p);
         }
@@ -175,12 +165,12 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
       continue;
     }
     if (key == "surface_height_m") surface_height_given = true;
-    if (key == "fixed") out.locations.emplace_back("fixed", location(file, kv.second, full));
+    if (key == "fixed") out.locations.emplace_back("fixed", model::source_location(file, kv.second, full));
     scalars[kv.first] = kv.second;  // the key node itself: its mark stays for the schema's errors
   }
   contact_detector_schema().load(scalars, out.params, file, prefix);
   if (out.scenario() == ContactScenario::kHeight && !surface_height_given) {
-    fail(location(file, node["scenario"], dotted(prefix, "surface_height_m")),
+    model::throw_config_error(model::source_location(file, node["scenario"], dotted(prefix, "surface_height_m")),
          "the height scenario needs surface_height_m (m, z of the surface in G)");
   }
   if (std::string problem = validate(out); !problem.empty()) {
@@ -188,7 +178,7 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
     const std::string top = key.substr(0, key.find('['));
     // The key itself, else (a required key that is missing) the scenario that requires it, else the section.
     const YAML::Node at = node[top].IsDefined() ? node[top] : node["scenario"].IsDefined() ? node["scenario"] : node;
-    fail(location(file, at, dotted(prefix, key)), problem.substr(problem.find(':') + 2));
+    model::throw_config_error(model::source_location(file, at, dotted(prefix, key)), problem.substr(problem.find(':') + 2));
   }
   return out;
 }
@@ -210,7 +200,7 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
     : model_(&model), config_(std::move(config)) {
   if (std::string problem = validate(config_); !problem.empty()) {
     const std::string key = problem.substr(0, problem.find(':'));
-    fail(where(config_, key), problem.substr(problem.find(':') + 2));
+    model::throw_config_error(where(config_, key), problem.substr(problem.find(':') + 2));
   }
   scenario_ = config_.scenario();
   // Sites: the candidates and the named landmarks, in model landmark order.
@@ -222,7 +212,7 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
       const std::string& name = (*config_.landmarks)[i];
       const auto li = model.find_landmark(name);
       if (!li) {
-        fail(where(config_, fmt::format("landmarks[{}]", i)),
+        model::throw_config_error(where(config_, fmt::format("landmarks[{}]", i)),
              fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(), config::did_you_mean(name, all)));
       }
       listed[li->slot()] = true;
@@ -239,7 +229,7 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
       std::vector<std::string> names;
       for (const model::Segment& s : model.segments()) names.push_back(s.name);
       for (const model::Landmark& l : model.landmarks()) names.push_back(l.name);
-      fail(where(config_, "fixed"), fmt::format("'{}' is neither a segment nor a landmark of model '{}'{}",
+      model::throw_config_error(where(config_, "fixed"), fmt::format("'{}' is neither a segment nor a landmark of model '{}'{}",
                                                 config_.params.fixed, model.name(),
                                                 config::did_you_mean(config_.params.fixed, names)));
     }

@@ -19,16 +19,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr Range kNonNegative{0.0, kInf};
 constexpr Range kProbability{0.0, 1.0};
 
-model::SourceLocation location(const std::string& file, const YAML::Node& at, const std::string& key) {
-  const YAML::Mark m = at.IsDefined() ? at.Mark() : YAML::Mark::null_mark();
-  if (m.is_null()) return {file, 0, 0, key};
-  return {file, m.line + 1, m.column + 1, key};
-}
-
-[[noreturn]] void fail(const model::SourceLocation& w, const std::string& message) {
-  throw ConfigError(w.file, w.line, w.column, w.key, message);
-}
-
 std::string dotted(const std::string& prefix, const std::string& key) {
   return prefix.empty() ? key : prefix + "." + key;
 }
@@ -74,17 +64,17 @@ class AidingReader {
   void read(const YAML::Node& root, const std::string& prefix) {
     const std::vector<std::string> sections = {"description", "gnss", "uwb", "lpm", "baro", "insoles", "markers",
                                                "contact"};
-    if (!root.IsMap()) fail(location(file_, root, prefix), "expected a map of sections (gnss, uwb, ...)");
+    if (!root.IsMap()) model::throw_config_error(model::source_location(file_, root, prefix), "expected a map of sections (gnss, uwb, ...)");
     for (const auto& kv : root) {
       const std::string name = kv.first.Scalar();
       if (std::find(sections.begin(), sections.end(), name) == sections.end()) {
-        fail(location(file_, kv.first, dotted(prefix, name)),
+        model::throw_config_error(model::source_location(file_, kv.first, dotted(prefix, name)),
              "unknown section" + config::did_you_mean(name, sections) + " (known sections: " + config::join_names(sections) + ")");
       }
-      if (kv.second.IsNull()) fail(location(file_, kv.first, dotted(prefix, name)), "no value given");
+      if (kv.second.IsNull()) model::throw_config_error(model::source_location(file_, kv.first, dotted(prefix, name)), "no value given");
     }
     if (const YAML::Node d = root["description"]) {
-      if (!d.IsScalar()) fail(location(file_, d, dotted(prefix, "description")), "expected a text");
+      if (!d.IsScalar()) model::throw_config_error(model::source_location(file_, d, dotted(prefix, "description")), "expected a text");
       out_.description = d.Scalar();
     }
     section(root, prefix, "gnss", gnss_schema(), out_.gnss, &out_.gnss.enabled, {"outages"},
@@ -125,7 +115,7 @@ class AidingReader {
       const std::string key = problem.substr(0, problem.find(':'));
       const std::string sect = key.substr(0, key.find_first_of(".["));
       const YAML::Node at = root[sect];
-      throw ConfigError(file_, location(file_, at, "").line, location(file_, at, "").column, dotted(prefix, key),
+      throw ConfigError(file_, model::source_location(file_, at, "").line, model::source_location(file_, at, "").column, dotted(prefix, key),
                         problem.substr(problem.find(':') + 2));
     }
   }
@@ -142,7 +132,7 @@ class AidingReader {
     const YAML::Node node = root[name];
     if (!node) return;
     const std::string full = dotted(prefix, name);
-    if (!node.IsMap()) fail(location(file_, node, full), "expected a section (a map of key: value)");
+    if (!node.IsMap()) model::throw_config_error(model::source_location(file_, node, full), "expected a section (a map of key: value)");
     if (enabled != nullptr) *enabled = true;
     std::vector<std::string> known = schema_keys(schema);
     known.insert(known.end(), list_keys.begin(), list_keys.end());
@@ -150,12 +140,12 @@ class AidingReader {
     for (const auto& kv : node) {
       const std::string key = kv.first.Scalar();
       if (std::find(list_keys.begin(), list_keys.end(), key) != list_keys.end()) {
-        if (kv.second.IsNull()) fail(location(file_, kv.first, dotted(full, key)), "no value given");
+        if (kv.second.IsNull()) model::throw_config_error(model::source_location(file_, kv.first, dotted(full, key)), "no value given");
         lists(key, kv.second, dotted(full, key));
         continue;
       }
       if (std::find(known.begin(), known.end(), key) == known.end()) {
-        fail(location(file_, kv.first, dotted(full, key)),
+        model::throw_config_error(model::source_location(file_, kv.first, dotted(full, key)),
              "unknown key" + config::did_you_mean(key, known) + fmt::format(" (known keys in '{}': {})", full, config::join_names(known)));
       }
       scalars[kv.first] = kv.second;  // the key node itself: its mark stays for the schema's errors
@@ -164,11 +154,11 @@ class AidingReader {
   }
 
   void record(const YAML::Node& sect, const std::string& key, const std::string& prefix) {
-    if (const YAML::Node v = sect[key]) out_.locations.emplace_back(dotted(prefix, key), location(file_, v, dotted(prefix, key)));
+    if (const YAML::Node v = sect[key]) out_.locations.emplace_back(dotted(prefix, key), model::source_location(file_, v, dotted(prefix, key)));
   }
 
   void require_sequence(const YAML::Node& v, const std::string& key) const {
-    if (!v.IsSequence()) fail(location(file_, v, key), "expected a list [ ... ]");
+    if (!v.IsSequence()) model::throw_config_error(model::source_location(file_, v, key), "expected a list [ ... ]");
   }
 
   std::vector<OutageWindow> outages(const YAML::Node& v, const std::string& key) const {
@@ -178,7 +168,7 @@ class AidingReader {
       const std::string k = fmt::format("{}[{}]", key, i);
       OutageWindow w;
       if (v[i].IsSequence()) {  // [start_s, end_s]
-        if (v[i].size() != 2) fail(location(file_, v[i], k), "expected [start_s, end_s] or {start_s, end_s}");
+        if (v[i].size() != 2) model::throw_config_error(model::source_location(file_, v[i], k), "expected [start_s, end_s] or {start_s, end_s}");
         YAML::Node m(YAML::NodeType::Map);
         m["start_s"] = v[i][0];
         m["end_s"] = v[i][1];
@@ -186,10 +176,10 @@ class AidingReader {
       } else if (v[i].IsMap()) {
         outage_schema().load(v[i], w, file_, k);
       } else {
-        fail(location(file_, v[i], k), "expected [start_s, end_s] or {start_s, end_s}");
+        model::throw_config_error(model::source_location(file_, v[i], k), "expected [start_s, end_s] or {start_s, end_s}");
       }
       if (!(w.end_s > w.start_s)) {
-        fail(location(file_, v[i], k), fmt::format("end_s {} must be after start_s {}", w.end_s, w.start_s));
+        model::throw_config_error(model::source_location(file_, v[i], k), fmt::format("end_s {} must be after start_s {}", w.end_s, w.start_s));
       }
       out.push_back(w);
     }
@@ -201,17 +191,17 @@ class AidingReader {
     std::vector<UwbReader> out;
     for (std::size_t i = 0; i < v.size(); ++i) {
       const std::string k = fmt::format("{}[{}]", key, i);
-      if (!v[i].IsMap()) fail(location(file_, v[i], k), "expected {name: ..., position: [x, y, z]}");
-      if (!v[i]["position"]) fail(location(file_, v[i], k + ".position"), "missing key (required)");
+      if (!v[i].IsMap()) model::throw_config_error(model::source_location(file_, v[i], k), "expected {name: ..., position: [x, y, z]}");
+      if (!v[i]["position"]) model::throw_config_error(model::source_location(file_, v[i], k + ".position"), "missing key (required)");
       UwbReader r;
       r.name = fmt::format("R{}", i + 1);
       reader_schema().load(v[i], r, file_, k);
       for (const UwbReader& other : out) {
-        if (other.name == r.name) fail(location(file_, v[i], k + ".name"), fmt::format("duplicate reader name '{}'", r.name));
+        if (other.name == r.name) model::throw_config_error(model::source_location(file_, v[i], k + ".name"), fmt::format("duplicate reader name '{}'", r.name));
       }
       out.push_back(r);
     }
-    if (out.empty()) fail(location(file_, v, key), "an empty reader list (remove it for the default grid)");
+    if (out.empty()) model::throw_config_error(model::source_location(file_, v, key), "an empty reader list (remove it for the default grid)");
     return out;
   }
 
@@ -220,18 +210,18 @@ class AidingReader {
     std::vector<MountConfig> out;
     for (std::size_t i = 0; i < v.size(); ++i) {
       const std::string k = fmt::format("{}[{}]", key, i);
-      if (!v[i].IsMap()) fail(location(file_, v[i], k), "expected {name, segment or landmark, lever_arm_B}");
+      if (!v[i].IsMap()) model::throw_config_error(model::source_location(file_, v[i], k), "expected {name, segment or landmark, lever_arm_B}");
       MountConfig m;
       m.name = fmt::format("tag{}", i + 1);
       mount_schema().load(v[i], m, file_, k);
       for (const MountConfig& other : out) {
-        if (other.name == m.name) fail(location(file_, v[i], k + ".name"), fmt::format("duplicate tag name '{}'", m.name));
+        if (other.name == m.name) model::throw_config_error(model::source_location(file_, v[i], k + ".name"), fmt::format("duplicate tag name '{}'", m.name));
       }
       record(v[i], "segment", k);
       record(v[i], "landmark", k);
       out.push_back(m);
     }
-    if (out.empty()) fail(location(file_, v, key), "an empty tag list (remove it for the default tag)");
+    if (out.empty()) model::throw_config_error(model::source_location(file_, v, key), "an empty tag list (remove it for the default tag)");
     return out;
   }
 
@@ -240,12 +230,12 @@ class AidingReader {
     std::vector<std::string> out;
     for (std::size_t i = 0; i < v.size(); ++i) {
       const std::string k = fmt::format("{}[{}]", key, i);
-      if (!v[i].IsScalar()) fail(location(file_, v[i], k), "expected a landmark name");
+      if (!v[i].IsScalar()) model::throw_config_error(model::source_location(file_, v[i], k), "expected a landmark name");
       if (std::find(out.begin(), out.end(), v[i].Scalar()) != out.end()) {
-        fail(location(file_, v[i], k), fmt::format("duplicate landmark '{}'", v[i].Scalar()));
+        model::throw_config_error(model::source_location(file_, v[i], k), fmt::format("duplicate landmark '{}'", v[i].Scalar()));
       }
       out.push_back(v[i].Scalar());
-      out_.locations.emplace_back(k, location(file_, v[i], k));
+      out_.locations.emplace_back(k, model::source_location(file_, v[i], k));
     }
     return out;
   }
@@ -470,7 +460,7 @@ model::SegmentIndex resolve_segment(const model::SkeletonModel& model, const Aid
   if (const auto s = model.find_segment(name)) return *s;
   std::vector<std::string> names;
   for (const model::Segment& s : model.segments()) names.push_back(s.name);
-  fail(config.where(key), fmt::format("unknown segment '{}' in model '{}'{}", name, model.name(),
+  model::throw_config_error(config.where(key), fmt::format("unknown segment '{}' in model '{}'{}", name, model.name(),
                                       config::did_you_mean(name, names)));
 }
 
@@ -479,7 +469,7 @@ model::LandmarkIndex resolve_landmark(const model::SkeletonModel& model, const A
   if (const auto l = model.find_landmark(name)) return *l;
   std::vector<std::string> names;
   for (const model::Landmark& l : model.landmarks()) names.push_back(l.name);
-  fail(config.where(key), fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(),
+  model::throw_config_error(config.where(key), fmt::format("unknown landmark '{}' in model '{}'{}", name, model.name(),
                                       config::did_you_mean(name, names)));
 }
 
