@@ -289,6 +289,22 @@ class Filter {
   void predict_grouped(const Transition& F);
   template <int M>
   UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
+  // The innovation covariance's Cholesky succeeded and chi^2 = r^T S^-1 r is within the threshold: true; else the
+  // decision (numerical or gate) is set in `result`.
+  template <int M>
+  static bool passes_gate(const Measurement<M>& m, const Eigen::LLT<Eigen::Matrix<double, M, M>>& llt,
+                          UpdateResult& result) {
+    if (llt.info() != Eigen::Success) {
+      result.decision = Decision::kRejectedNumerical;
+      return false;
+    }
+    result.chi2 = m.residual.dot(llt.solve(m.residual));
+    if (!(result.chi2 <= result.threshold)) {
+      result.decision = Decision::kRejectedGate;
+      return false;
+    }
+    return true;
+  }
   void check_diagonal();
   UpdateResult count(ChannelId c, UpdateResult r, double chi2_for_stats);
 
@@ -359,15 +375,7 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
   Eigen::Matrix<double, M, M> S;
   innovation(m, PHt, S);
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
-  if (llt.info() != Eigen::Success) {
-    result.decision = Decision::kRejectedNumerical;
-    return count(channel, result, 0.0);
-  }
-  result.chi2 = m.residual.dot(llt.solve(m.residual));
-  if (!(result.chi2 <= result.threshold)) {
-    result.decision = Decision::kRejectedGate;
-    return count(channel, result, 0.0);
-  }
+  if (!passes_gate(m, llt, result)) return count(channel, result, 0.0);
   Eigen::MatrixXd& P = state_.covariance();
   // K = P H^T S^-1 ; dx = K r
   // S^-1 and L^-1 are M x M and fixed-size: applying them is cheaper than a triangular solve on N x M.
@@ -442,15 +450,7 @@ UpdateResult Filter::update_grouped(ChannelId channel, const Measurement<M>& m, 
   }
   S = 0.5 * (S + S.transpose()).eval();
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
-  if (llt.info() != Eigen::Success) {
-    result.decision = Decision::kRejectedNumerical;
-    return count(channel, result, 0.0);
-  }
-  result.chi2 = m.residual.dot(llt.solve(m.residual));
-  if (!(result.chi2 <= result.threshold)) {
-    result.decision = Decision::kRejectedGate;
-    return count(channel, result, 0.0);
-  }
+  if (!passes_gate(m, llt, result)) return count(channel, result, 0.0);
   const Eigen::Matrix<double, M, M> I = Eigen::Matrix<double, M, M>::Identity();
   const Eigen::Matrix<double, M, M> S_inv = llt.solve(I);
   const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/math/so3.h"
+#include "tests/testing/human23.h"
 
 namespace kt::body {
 namespace {
@@ -14,17 +15,9 @@ namespace {
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-const model::SkeletonModel& human23() {
-  static const model::SkeletonModel m =
-      model::SkeletonModel::load(model::default_model_path("human23"), model::BodyDimensions{});
-  return m;
-}
+using test::human23;
 
-std::vector<std::string> site_names(const std::string& set) {
-  std::vector<std::string> names;
-  for (const model::SensorSiteIndex i : human23().sensor_set(set)) names.push_back(human23().sensor_site(i).name);
-  return names;
-}
+std::vector<std::string> site_names(const std::string& set) { return test::sensor_set_sites(human23(), set); }
 
 model::SegmentIndex seg(const char* name) { return *human23().find_segment(name); }
 

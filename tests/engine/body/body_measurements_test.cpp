@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "engine/math/so3.h"
+#include "tests/testing/human23.h"
 #include "tests/testing/jacobian_checker.h"
 
 namespace kt::body {
@@ -20,17 +21,9 @@ namespace {
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-const model::SkeletonModel& human23() {
-  static const model::SkeletonModel m =
-      model::SkeletonModel::load(model::default_model_path("human23"), model::BodyDimensions{});
-  return m;
-}
+using test::human23;
 
-std::vector<std::string> full_body() {
-  std::vector<std::string> names;
-  for (const model::SensorSiteIndex i : human23().sensor_set("full_body")) names.push_back(human23().sensor_site(i).name);
-  return names;
-}
+std::vector<std::string> full_body() { return test::sensor_set_sites(human23(), "full_body"); }
 
 struct Fixture {
   BodyLayout layout{human23(), nominal_alignments(human23(), full_body())};
