@@ -114,7 +114,8 @@ int main(int argc, char** argv) {
   c_sim->add_option("--duration", simo.duration_s,
                     "s: keep repeating the sequence until the session lasts this long (0: off)")
       ->capture_default_str();
-  c_sim->add_option("--suit", simo.suit, "suit preset (full_body, full_body_mtx, lower_body, upper_body, mixed_sparse) or YAML")
+  c_sim->add_option("--suit", simo.suit,
+                    "suit preset (full_body, full_body_mtx, lower_body, upper_body, mixed_sparse) or YAML")
       ->capture_default_str();
   c_sim->add_option("--aiding", simo.aiding, "aiding preset (all, gnss_ski, uwb_hall, lpm_ice_rink, lab_markers, "
                     "insoles) or YAML; default none");
