@@ -130,7 +130,8 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
     double sum_t = 0.0, sum_h = 0.0, sum_i = 0.0;
     std::size_t count = 0;
     for (const eval::SegmentMetrics& s : r.segments) {
-      if (std::find(names.begin(), names.end(), s.name) == names.end() || !std::isfinite(s.orientation_total_rmse_deg)) continue;
+      if (std::find(names.begin(), names.end(), s.name) == names.end() || !std::isfinite(s.orientation_total_rmse_deg))
+        continue;
       const double w = static_cast<double>(s.samples);
       sum_t += w * s.orientation_total_rmse_deg * s.orientation_total_rmse_deg;
       sum_h += w * s.orientation_heading_rmse_deg * s.orientation_heading_rmse_deg;

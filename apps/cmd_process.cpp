@@ -102,16 +102,19 @@ int run_process(const ProcessCliOptions& o) {
     const model::SkeletonModel model = model::SkeletonModel::load(
         o.model_path.empty() ? model::default_model_path(r.body.model) : o.model_path, r.body.body);
     out << "t";
-    for (const model::Joint& j : model.joints()) {
-      if (j.type == model::JointType::kFixed) continue;
-      for (int d = 0; d < 3; ++d) out << "," << j.name << "_" << (r.joint_angles.empty() ? "" : r.joint_angles[0][&j - &model.joints()[0]].names[static_cast<std::size_t>(d)]);
+    const std::vector<model::JointAngles>& first = r.joint_angles.empty() ? std::vector<model::JointAngles>{}
+                                                                           : r.joint_angles.front();
+    for (std::size_t j = 0; j < model.joints().size() && j < first.size(); ++j) {
+      if (model.joints()[j].type == model::JointType::kFixed) continue;
+      for (const std::string_view dof : first[j].names) out << "," << model.joints()[j].name << "_" << dof;
     }
     out << "\n";
     for (std::size_t k = 0; k < r.joint_angles.size(); ++k) {
       out << fmt::format("{:.6f}", r.body.t[k].seconds());
       for (std::size_t j = 0; j < model.joints().size(); ++j) {
         if (model.joints()[j].type == model::JointType::kFixed) continue;
-        for (int d = 0; d < 3; ++d) out << fmt::format(",{:.4f}", r.joint_angles[k][j].rad[static_cast<std::size_t>(d)] * kDeg);
+        for (int d = 0; d < 3; ++d)
+          out << fmt::format(",{:.4f}", r.joint_angles[k][j].rad[static_cast<std::size_t>(d)] * kDeg);
       }
       out << "\n";
     }
@@ -175,9 +178,10 @@ int run_process(const ProcessCliOptions& o) {
              r.calibration.quality.pose, r.calibration.heading * kDeg, r.sensors.size(),
              r.calibration.magnetometer ? ", 9D" : ", 6D");
   for (const std::string& why : r.calibration.quality.reasons) fmt::print("  {}\n", why);
-  fmt::print("filter: {} joint updates ({} rejected), {} contact updates, {} heading updates ({} gated, {} disturbed)\n",
-             r.counters.link_updates, r.counters.link_rejected, r.counters.contact_updates, r.counters.heading_updates,
-             r.counters.heading_gated, r.counters.heading_disturbed);
+  fmt::print(
+      "filter: {} joint updates ({} rejected), {} contact updates, {} heading updates ({} gated, {} disturbed)\n",
+      r.counters.link_updates, r.counters.link_rejected, r.counters.contact_updates, r.counters.heading_updates,
+      r.counters.heading_gated, r.counters.heading_disturbed);
   fmt::print("contacts:\n{}", r.contacts.brief([&] {
     std::vector<body::ContactSite> sites;
     return sites;

@@ -67,24 +67,25 @@ int run_simulate(const SimulateOptions& o) {
     if (st.type == "imu") imu_lost += st.lost;
   }
   if (o.json) {
-    nlohmann::json j = {{"motion", s.motion},
-                        {"recording", o.out_path},
-                        {"truth", truth_path},
-                        {"seed", o.seed},
-                        {"duration_s", s.duration_s},
-                        {"clip_s", s.clip_s},
-                        {"wall_s", s.wall_s},
-                        {"realtime_factor", s.realtime_factor},
-                        {"stages_s", {{"load", s.load_s}, {"aiding", s.aiding_s}, {"loop", s.loop_s}, {"close", s.close_s}}},
-                        {"sensors", s.sensors},
-                        {"rate_hz", s.rate_hz},
-                        {"truth_rate_hz", s.truth_rate_hz},
-                        {"truth_samples", s.truth_samples},
-                        {"imu_samples", imu},
-                        {"imu_dropped", imu_lost},
-                        {"imu_mag_disturbed", s.imu_disturbed},
-                        {"imu_saturated", s.imu_saturated},
-                        {"aiding_samples", aiding}};
+    nlohmann::json j = {
+        {"motion", s.motion},
+        {"recording", o.out_path},
+        {"truth", truth_path},
+        {"seed", o.seed},
+        {"duration_s", s.duration_s},
+        {"clip_s", s.clip_s},
+        {"wall_s", s.wall_s},
+        {"realtime_factor", s.realtime_factor},
+        {"stages_s", {{"load", s.load_s}, {"aiding", s.aiding_s}, {"loop", s.loop_s}, {"close", s.close_s}}},
+        {"sensors", s.sensors},
+        {"rate_hz", s.rate_hz},
+        {"truth_rate_hz", s.truth_rate_hz},
+        {"truth_samples", s.truth_samples},
+        {"imu_samples", imu},
+        {"imu_dropped", imu_lost},
+        {"imu_mag_disturbed", s.imu_disturbed},
+        {"imu_saturated", s.imu_saturated},
+        {"aiding_samples", aiding}};
     for (const sim::SimulationStream& st : s.streams) {
       j["streams"].push_back({{"name", st.name}, {"type", st.type}, {"samples", st.samples}, {"lost", st.lost}});
     }
@@ -102,7 +103,8 @@ int run_simulate(const SimulateOptions& o) {
   std::size_t aiding_streams = 0;
   for (const sim::SimulationStream& st : s.streams) {
     if (st.type == "imu") continue;
-    if (aiding_streams++ < 12) fmt::print("  {:<24} {:<12} {:>8} samples {:>7} lost\n", st.name, st.type, st.samples, st.lost);
+    if (aiding_streams++ < 12)
+      fmt::print("  {:<24} {:<12} {:>8} samples {:>7} lost\n", st.name, st.type, st.samples, st.lost);
   }
   if (aiding_streams > 12) fmt::print("  ... {} aiding streams in all, {} samples\n", aiding_streams, aiding);
   fmt::print("  truth: {} samples at {:g} Hz of {} segments, centre of mass, contacts{}\n", s.truth_samples,

@@ -57,7 +57,9 @@ int main(int argc, char** argv) {
   c_eval->require_subcommand(1);
   kt::app::EvaluateOptions ev;
   auto* c_eval_o = c_eval->add_subcommand("orientation", "BROAD metrics (total, heading, inclination RMSE)");
-  c_eval_o->add_option("--ref", ev.ref_path, "reference CSV: t,qw,qx,qy,qz,movement")->required()->check(CLI::ExistingFile);
+  c_eval_o->add_option("--ref", ev.ref_path, "reference CSV: t,qw,qx,qy,qz,movement")
+      ->required()
+      ->check(CLI::ExistingFile);
   c_eval_o->add_option("--est", ev.est_path, "estimate CSV: t,qw,qx,qy,qz[,...] (as written by orient)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -76,7 +78,8 @@ int main(int argc, char** argv) {
   c_eval_body->add_option("--phase", evb.phase, "truth phase to score (motion, ...) or all")->capture_default_str();
   c_eval_body->add_option("--model", evb.model_path, "model YAML (default: the truth's model, scaled to its body)");
   kt::app::BroadOptions broad;
-  auto* c_eval_b = c_eval->add_subcommand("broad", "Orient and score every NN_*_imu.csv / NN_*_ref.csv pair of a folder");
+  auto* c_eval_b =
+      c_eval->add_subcommand("broad", "Orient and score every NN_*_imu.csv / NN_*_ref.csv pair of a folder");
   c_eval_b->add_option("--dir", broad.dir, "folder with BROAD-style trials")->required();
   c_eval_b->add_option("--out", broad.out_dir, "write the estimates (sensor to ENU) here");
   c_eval_b->add_option("--config", broad.config_path, "YAML configuration")->check(CLI::ExistingFile);

@@ -363,9 +363,11 @@ nlohmann::json to_json(const BodyMetrics& m) {
   for (const JointMetrics& jm : m.joints) {
     nlohmann::json dofs = nlohmann::json::array();
     for (std::size_t d = 0; d < 3; ++d) {
-      dofs.push_back({{"axis", std::string(1, jm.axis[d])}, {"name", jm.dof_names[d]}, {"rmse_deg", num(jm.rmse_deg[d])}});
+      dofs.push_back(
+          {{"axis", std::string(1, jm.axis[d])}, {"name", jm.dof_names[d]}, {"rmse_deg", num(jm.rmse_deg[d])}});
     }
-    joints.push_back({{"name", jm.name}, {"sequence", jm.sequence}, {"samples", jm.samples}, {"dofs", std::move(dofs)}});
+    joints.push_back(
+        {{"name", jm.name}, {"sequence", jm.sequence}, {"samples", jm.samples}, {"dofs", std::move(dofs)}});
   }
   j["joints"] = std::move(joints);
   const auto counts = [](const ContactCounts& c) {

@@ -142,8 +142,9 @@ Scene load_scene(const std::string& name_or_path, std::uint64_t seed) {
       scene.path_source = ref;
       const std::string path_file = is_preset_name(ref) ? default_path_preset(ref) : relative_to(file, ref);
       if (!std::filesystem::exists(path_file)) {
-        throw error_at(p, file, "path", fmt::format("no such path preset or file '{}' (presets in {})", ref,
-                                                    std::filesystem::path(default_path_preset("x")).parent_path().string()));
+        throw error_at(p, file, "path",
+                       fmt::format("no such path preset or file '{}' (presets in {})", ref,
+                                   std::filesystem::path(default_path_preset("x")).parent_path().string()));
       }
       scene.path = load_path_file(path_file);
     } else if (p.IsMap()) {

@@ -408,7 +408,8 @@ SimulationSummary simulate(const SimulationSpec& spec, const std::string& record
                                imu_written[static_cast<std::size_t>(i)], imu_lost[static_cast<std::size_t>(i)]});
   }
   for (const aiding::SimSeries& s : aiding_series) {
-    summary.streams.push_back({s.info.name, s.info.type, s.size(), s.truth_size() - std::min(s.truth_size(), s.size())});
+    summary.streams.push_back(
+        {s.info.name, s.info.type, s.size(), s.truth_size() - std::min(s.truth_size(), s.size())});
   }
   summary.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   summary.realtime_factor = summary.wall_s > 0.0 ? t_end / summary.wall_s : 0.0;

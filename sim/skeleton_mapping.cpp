@@ -78,7 +78,9 @@ class MappingReader {
   }
 
  private:
-  model::SourceLocation at(const YAML::Node& node, const std::string& key) const { return model::source_location(file_, node, key); }
+  model::SourceLocation at(const YAML::Node& node, const std::string& key) const {
+    return model::source_location(file_, node, key);
+  }
   static std::string sub(const std::string& prefix, const std::string& name) {
     return prefix.empty() ? name : prefix + "." + name;
   }
@@ -93,10 +95,13 @@ class MappingReader {
       const std::string name = scalar(kv.first, prefix);
       const std::string key = sub(prefix, name);
       const auto dup = std::find_if(seen.begin(), seen.end(), [&](const auto& s) { return s.first == name; });
-      if (dup != seen.end()) model::throw_config_error(at(kv.first, key), fmt::format("duplicate key (first given on line {})", dup->second));
+      if (dup != seen.end())
+        model::throw_config_error(at(kv.first, key),
+                                  fmt::format("duplicate key (first given on line {})", dup->second));
       seen.emplace_back(name, kv.first.Mark().line + 1);
       if (std::find(known.begin(), known.end(), name) == known.end()) {
-        model::throw_config_error(at(kv.first, key), "unknown key" + config::did_you_mean(name, known) + " (known keys: " + config::join_names(known) + ")");
+        model::throw_config_error(at(kv.first, key), "unknown key" + config::did_you_mean(name, known) +
+                                                         " (known keys: " + config::join_names(known) + ")");
       }
       if (kv.second.IsNull()) model::throw_config_error(at(kv.first, key), "no value given");
     }
@@ -119,7 +124,8 @@ class MappingReader {
     if (node.size() == 0) model::throw_config_error(at(node, key), "expected a name or a list of alternative names");
     NameRef r = name_ref(node[0], key + "[0]");
     r.where = at(node, key);
-    for (std::size_t i = 1; i < node.size(); ++i) r.alternatives.push_back(scalar(node[i], fmt::format("{}[{}]", key, i)));
+    for (std::size_t i = 1; i < node.size(); ++i)
+      r.alternatives.push_back(scalar(node[i], fmt::format("{}[{}]", key, i)));
     return r;
   }
 
@@ -138,9 +144,10 @@ class MappingReader {
                                  std::size_t max_size) const {
     if (!node.IsSequence()) model::throw_config_error(at(node, key), "expected a list [a, b, ...]");
     if (node.size() < min_size || node.size() > max_size) {
-      model::throw_config_error(at(node, key), min_size == max_size ? fmt::format("expected {} names, got {}", min_size, node.size())
-                                               : fmt::format("expected {} to {} names, got {}", min_size, max_size,
-                                                             node.size()));
+      model::throw_config_error(at(node, key),
+                                min_size == max_size
+                                    ? fmt::format("expected {} names, got {}", min_size, node.size())
+                                    : fmt::format("expected {} to {} names, got {}", min_size, max_size, node.size()));
     }
     std::vector<NameRef> out;
     for (std::size_t i = 0; i < node.size(); ++i) {
@@ -176,7 +183,8 @@ class MappingReader {
     if (!v || !v.IsScalar()) return;
     if (std::find(choices.begin(), choices.end(), v.Scalar()) != choices.end()) return;
     model::throw_config_error(at(v, sub("source", key)),
-         fmt::format("value '{}' is not one of: {}{}", v.Scalar(), config::join_names(choices), config::did_you_mean(v.Scalar(), choices)));
+                              fmt::format("value '{}' is not one of: {}{}", v.Scalar(), config::join_names(choices),
+                                          config::did_you_mean(v.Scalar(), choices)));
   }
 
   void read_pose(const YAML::Node& node) {
@@ -188,20 +196,23 @@ class MappingReader {
     m_.calibration_pose_name = scalar(node["name"], "calibration_pose.name");
     const YAML::Node& rot = node["rotations"];
     if (!rot) return;
-    if (!rot.IsMap()) model::throw_config_error(at(rot, "calibration_pose.rotations"), "expected a map of segment: {axis, angle_deg}");
+    if (!rot.IsMap())
+      model::throw_config_error(at(rot, "calibration_pose.rotations"), "expected a map of segment: {axis, angle_deg}");
     for (const auto& kv : rot) {
       const std::string seg = scalar(kv.first, "calibration_pose.rotations");
       const std::string key = "calibration_pose.rotations." + seg;
       check_keys(kv.second, key, {"axis", "angle_deg"}, {});
       const YAML::Node& ax = kv.second["axis"];
-      if (!ax.IsSequence() || ax.size() != 3) model::throw_config_error(at(ax, key + ".axis"), "expected 3 values [x, y, z]");
+      if (!ax.IsSequence() || ax.size() != 3)
+        model::throw_config_error(at(ax, key + ".axis"), "expected 3 values [x, y, z]");
       Eigen::Vector3d axis;
       for (std::size_t i = 0; i < 3; ++i) {
         axis[static_cast<Eigen::Index>(i)] = number(ax[i], fmt::format("{}.axis[{}]", key, i));
       }
       if (!(axis.norm() > 1e-9)) model::throw_config_error(at(ax, key + ".axis"), "the axis must not be zero");
       const double deg = number(kv.second["angle_deg"], key + ".angle_deg");
-      if (std::abs(deg) > 360.0) model::throw_config_error(at(kv.second["angle_deg"], key + ".angle_deg"), "angle outside +-360 deg");
+      if (std::abs(deg) > 360.0)
+        model::throw_config_error(at(kv.second["angle_deg"], key + ".angle_deg"), "angle outside +-360 deg");
       m_.calibration_pose.push_back({{seg, {}, at(kv.first, key)}, axis.normalized(), deg * kDegToRad});
     }
   }
@@ -210,7 +221,8 @@ class MappingReader {
     check_keys(node, "landmarks", {"floor", "hip_centres", "left", "right"}, {"head_top", "finger_tips"});
     if (node["head_top"]) m_.head_top = name_or_alternatives(node["head_top"], "landmarks.head_top");
     if (m_.height_from == HeightFrom::kHeadTop && m_.head_top.name.empty()) {
-      model::throw_config_error(at(node, "landmarks.head_top"), "missing key (required when source.height_from is head_top)");
+      model::throw_config_error(at(node, "landmarks.head_top"),
+                                "missing key (required when source.height_from is head_top)");
     }
     m_.floor = name_list(node["floor"], "landmarks.floor", 1, 16);
     if (node["finger_tips"]) m_.finger_tips = name_list(node["finger_tips"], "landmarks.finger_tips", 2, 2);
@@ -241,7 +253,8 @@ class MappingReader {
       s.where = at(kv.first, key);
       const auto dup = std::find_if(m_.segments.begin(), m_.segments.end(),
                                     [&](const SegmentSource& o) { return o.segment == s.segment; });
-      if (dup != m_.segments.end()) model::throw_config_error(s.where, fmt::format("duplicate key (first given on line {})", dup->where.line));
+      if (dup != m_.segments.end())
+        model::throw_config_error(s.where, fmt::format("duplicate key (first given on line {})", dup->where.line));
       const YAML::Node& v = kv.second;
       if (v.IsNull()) model::throw_config_error(s.where, "no value given");
       if (v.IsScalar()) {
@@ -253,7 +266,8 @@ class MappingReader {
         s.joint_b = pair[1];
         s.fraction = number(v["fraction"], key + ".fraction");
         if (s.fraction < 0.0 || s.fraction > 1.0) {
-          model::throw_config_error(at(v["fraction"], key + ".fraction"), fmt::format("fraction {} outside [0, 1]", s.fraction));
+          model::throw_config_error(at(v["fraction"], key + ".fraction"),
+                                    fmt::format("fraction {} outside [0, 1]", s.fraction));
         }
       }
       m_.segments.push_back(std::move(s));
@@ -350,15 +364,16 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
   }
   if (!missing.empty()) {
     model::throw_config_error(mapping.segments_where,
-         fmt::format("no source for the model segment(s) {} (every segment of '{}' needs one)", config::join_names(missing),
-                     model.name()));
+                              fmt::format("no source for the model segment(s) {} (every segment of '{}' needs one)",
+                                          config::join_names(missing), model.name()));
   }
   const BoundSegmentSource& root = b.segments.front();
   if (root.joint_b >= 0) {
     const auto it = std::find_if(mapping.segments.begin(), mapping.segments.end(),
                                  [&](const SegmentSource& s) { return s.segment == segment_names.front(); });
-    model::throw_config_error(it->where, fmt::format("the root segment '{}' must map to one joint (its position places the model)",
-                                segment_names.front()));
+    model::throw_config_error(it->where,
+                              fmt::format("the root segment '{}' must map to one joint (its position places the model)",
+                                          segment_names.front()));
   }
   b.root_joint = root.joint;
   if (!mapping.head_top.name.empty()) b.head_top = joint(mapping.head_top);
@@ -376,9 +391,10 @@ BoundMapping bind_mapping(const SkeletonMapping& mapping, const io::BvhClip& cli
 
   const int frames = clip.frame_count();
   if (mapping.calibration_frame >= frames) {
-    model::throw_config_error({mapping.source_where.file, mapping.source_where.line, mapping.source_where.column, "source.calibration_frame"},
-         fmt::format("calibration frame {} is past the end of '{}' ({} frames)", mapping.calibration_frame,
-                     clip.source, frames));
+    model::throw_config_error(
+        {mapping.source_where.file, mapping.source_where.line, mapping.source_where.column, "source.calibration_frame"},
+        fmt::format("calibration frame {} is past the end of '{}' ({} frames)", mapping.calibration_frame, clip.source,
+                    frames));
   }
   const int motion = frames - mapping.motion_start_frame;
   if (motion < kMinSplineSamples) {

@@ -145,7 +145,8 @@ void BodyFilter::initialise(std::span<const Quaterniond> q_GS, std::span<const V
     s.set_quat(b.q, q_GS[static_cast<std::size_t>(i)].normalized());
     s.vec(b.p) = p_G[static_cast<std::size_t>(i)];
     s.vec(b.v).setZero();
-    s.vec(b.bg) = gyr_bias.size() == static_cast<std::size_t>(n) ? gyr_bias[static_cast<std::size_t>(i)] : Vector3d::Zero();
+    s.vec(b.bg) =
+        gyr_bias.size() == static_cast<std::size_t>(n) ? gyr_bias[static_cast<std::size_t>(i)] : Vector3d::Zero();
   }
   mag_ = mag;
   for (Accumulator& a : acc_) a = Accumulator{};
@@ -372,8 +373,8 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
       ++counters_.heading_disturbed;
       continue;
     }
-    const eskf::UpdateResult r =
-        filter_.update(ch_heading_, heading_measurement(filter_.state(), b, s.m_S, beta_ref, params_.heading_sigma / horizontal));
+    const eskf::UpdateResult r = filter_.update(
+        ch_heading_, heading_measurement(filter_.state(), b, s.m_S, beta_ref, params_.heading_sigma / horizontal));
     if (r.accepted()) ++counters_.heading_updates;
     else ++counters_.heading_gated;
   }

@@ -64,7 +64,8 @@ BodyLayout::BodyLayout(const model::SkeletonModel& model, std::vector<SensorAlig
   for (std::size_t i = 0; i < sensors_.size(); ++i) {
     const SensorAlignment& s = sensors_[i];
     if (!s.segment.valid() || s.segment.value >= n_seg) {
-      throw std::invalid_argument(fmt::format("BodyLayout: sensor {} is on no segment of model {}", s.name, model.name()));
+      throw std::invalid_argument(
+          fmt::format("BodyLayout: sensor {} is on no segment of model {}", s.name, model.name()));
     }
     int& slot = sensor_of_segment_[s.segment.slot()];
     if (slot >= 0) {
@@ -243,8 +244,9 @@ void BodyLayout::segment_orientations(std::span<const Quaterniond> q_GS, std::ve
   for (std::size_t k = 0; k < n; ++k) {  // sensored first: the other rules read them
     const SegmentRule& r = rules_[k];
     if (r.rule == OrientationRule::kSensored) {
-      q_GB[k] = (q_GS[static_cast<std::size_t>(r.sensor)] * sensors_[static_cast<std::size_t>(r.sensor)].q_BS.conjugate())
-                    .normalized();
+      q_GB[k] =
+          (q_GS[static_cast<std::size_t>(r.sensor)] * sensors_[static_cast<std::size_t>(r.sensor)].q_BS.conjugate())
+              .normalized();
     }
   }
   for (std::size_t k = 0; k < n; ++k) {

@@ -45,7 +45,8 @@ struct ThetaJacobians {
   // d(R_X u) = -R_X [u]x eta_X, times `sign`.
   void add_vector(const SegmentOrientation& o, const Vector3d& u, double sign) {
     const Matrix3d base = -sign * (o.q_GB.toRotationMatrix() * skew(u));
-    for (int k = 0; k < o.n_terms; ++k) add(o.terms[static_cast<std::size_t>(k)].sensor, base * o.terms[static_cast<std::size_t>(k)].M);
+    for (int k = 0; k < o.n_terms; ++k)
+      add(o.terms[static_cast<std::size_t>(k)].sensor, base * o.terms[static_cast<std::size_t>(k)].M);
   }
 };
 
@@ -68,7 +69,8 @@ SegmentOrientation segment_orientation(const BodyLayout& layout, model::SegmentI
   const Vector3d aphi = r.alpha * phi;
   o.q_GB = (qa * math::exp_quat(aphi)).normalized();
   const Matrix3d B = r.alpha * math::right_jacobian(aphi) * math::right_jacobian_inv(phi);
-  o.terms[0] = {r.sensor, (math::exp_mat(aphi).transpose() - B * Q.toRotationMatrix().transpose()) * R_BS(layout, r.sensor)};
+  o.terms[0] = {r.sensor,
+                (math::exp_mat(aphi).transpose() - B * Q.toRotationMatrix().transpose()) * R_BS(layout, r.sensor)};
   o.terms[1] = {r.sensor_b, B * R_BS(layout, r.sensor_b)};
   o.n_terms = 2;
   return o;
@@ -83,7 +85,8 @@ eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink
                                       std::span<const SensorBlocks> blocks, double sigma_m) {
   // The orientations of every sensor the link uses (the others are not read).
   std::vector<Quaterniond> q_GS(blocks.size());
-  for (const int s : link.sensors) q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  for (const int s : link.sensors)
+    q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
   for (const int s : {link.sensor_a, link.sensor_b}) {
     q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
   }
@@ -108,7 +111,8 @@ eskf::Measurement<3> link_measurement(const BodyLayout& layout, const SensorLink
   m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_b)].p, Matrix3d::Identity());
   m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_a)].p, Matrix3d(-Matrix3d::Identity()));
   for (int i = 0; i < J.n; ++i) {
-    m.add_jacobian(blocks[static_cast<std::size_t>(J.sensor[static_cast<std::size_t>(i)])].q, J.J[static_cast<std::size_t>(i)]);
+    m.add_jacobian(blocks[static_cast<std::size_t>(J.sensor[static_cast<std::size_t>(i)])].q,
+                   J.J[static_cast<std::size_t>(i)]);
   }
   m.noise = sigma_m * sigma_m * Matrix3d::Identity();
   return m;
@@ -118,7 +122,8 @@ eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const S
                                                const eskf::State& state, std::span<const SensorBlocks> blocks,
                                                std::span<const Vector3d> gyro_S, double sigma_mps) {
   std::vector<Quaterniond> q_GS(blocks.size());
-  for (const int s : link.sensors) q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
+  for (const int s : link.sensors)
+    q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
   for (const int s : {link.sensor_a, link.sensor_b}) {
     q_GS[static_cast<std::size_t>(s)] = state.quat(blocks[static_cast<std::size_t>(s)].q);
   }
@@ -168,10 +173,12 @@ eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const S
   m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_b)].v, Matrix3d::Identity());
   m.add_jacobian(blocks[static_cast<std::size_t>(link.sensor_a)].v, Matrix3d(-Matrix3d::Identity()));
   for (int i = 0; i < Jq.n; ++i) {
-    m.add_jacobian(blocks[static_cast<std::size_t>(Jq.sensor[static_cast<std::size_t>(i)])].q, Jq.J[static_cast<std::size_t>(i)]);
+    m.add_jacobian(blocks[static_cast<std::size_t>(Jq.sensor[static_cast<std::size_t>(i)])].q,
+                   Jq.J[static_cast<std::size_t>(i)]);
   }
   for (int i = 0; i < nb; ++i) {
-    m.add_jacobian(blocks[static_cast<std::size_t>(Jb[static_cast<std::size_t>(i)].first)].bg, Jb[static_cast<std::size_t>(i)].second);
+    m.add_jacobian(blocks[static_cast<std::size_t>(Jb[static_cast<std::size_t>(i)].first)].bg,
+                   Jb[static_cast<std::size_t>(i)].second);
   }
   m.noise = sigma_mps * sigma_mps * Matrix3d::Identity();
   return m;
@@ -191,7 +198,8 @@ bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark,
     if (r.rule != OrientationRule::kRigid) return false;
     const model::SegmentIndex parent = m.segment(seg).parent;
     if (!parent.valid() || layout.rule(parent).sensor != r.sensor ||
-        (layout.rule(parent).rule != OrientationRule::kSensored && layout.rule(parent).rule != OrientationRule::kRigid)) {
+        (layout.rule(parent).rule != OrientationRule::kSensored &&
+         layout.rule(parent).rule != OrientationRule::kRigid)) {
       return false;
     }
     l_X = m.segment(seg).joint_offset_parent;  // the joint centre, in the parent's frame

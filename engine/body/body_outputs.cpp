@@ -22,7 +22,9 @@ void BodyOutputs::update(std::span<const SensorEstimate> sensors) {
   for (std::size_t i = 0; i < sensors.size(); ++i) q_GS_[i] = sensors[i].q_GS;
   L.segment_orientations(q_GS_, q_GB_);
   // Angular velocities by rule.
-  const auto sensor_w_G = [&](int s) { return Vector3d(sensors[static_cast<std::size_t>(s)].q_GS * sensors[static_cast<std::size_t>(s)].w_S); };
+  const auto sensor_w_G = [&](int s) {
+    return Vector3d(sensors[static_cast<std::size_t>(s)].q_GS * sensors[static_cast<std::size_t>(s)].w_S);
+  };
   for (std::size_t k = 0; k < n; ++k) {
     const SegmentRule& r = L.rules()[k];
     io::SegmentKinematics& out = segments_[k];

@@ -58,7 +58,8 @@ ProcessResult process_recording(const std::string& path, const ProcessOptions& o
   std::vector<const SensorCalibration*> sensor_cal;
   for (const SensorCalibration& sc : cal.sensors) {
     if (!sc.calibrated) {
-      out.warnings.push_back(fmt::format("{}: not calibrated (no valid data in the pose): left out", sc.alignment.name));
+      out.warnings.push_back(
+          fmt::format("{}: not calibrated (no valid data in the pose): left out", sc.alignment.name));
       continue;
     }
     const auto it = std::find_if(rec.imu.begin(), rec.imu.end(),

@@ -610,7 +610,8 @@ CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<co
     std::string absent;
     for (const model::SensorSiteIndex s : model.sensor_set(model.default_sensor_set())) {
       const std::string& name = model.sensor_site(s).name;
-      const bool have = std::any_of(sensors.begin(), sensors.end(), [&](const SensorInput& x) { return x.site == name; });
+      const bool have =
+          std::any_of(sensors.begin(), sensors.end(), [&](const SensorInput& x) { return x.site == name; });
       if (!have) absent += (absent.empty() ? "" : ", ") + name;
     }
     if (!absent.empty()) {

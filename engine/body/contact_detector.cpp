@@ -66,10 +66,10 @@ const config::Schema<ContactDetectorParams>& contact_detector_schema() {
                {0.0, 100.0})
           .add("rate_scale_radps", &P::rate_scale_radps, "rad/s",
                "angular rate of the site's segment with likelihood 1/2 (0: not used)", {0.0, 100.0})
-          .add("acc_scale_mps2", &P::acc_scale_mps2, "m/s^2", "site acceleration (gravity excluded) with likelihood 1/2",
-               kPositive)
-          .add("height_scale_m", &P::height_scale_m, "m", "flat_floor: height above the lowest site with likelihood 1/2",
-               kPositive)
+          .add("acc_scale_mps2", &P::acc_scale_mps2, "m/s^2",
+               "site acceleration (gravity excluded) with likelihood 1/2", kPositive)
+          .add("height_scale_m", &P::height_scale_m, "m",
+               "flat_floor: height above the lowest site with likelihood 1/2", kPositive)
           .add("band_m", &P::band_m, "m", "flat_floor: only sites within this of the lowest site can be in contact",
                kNonNegative)
           .add("floor_tolerance_m", &P::floor_tolerance_m, "m",
@@ -114,7 +114,8 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
   ContactDetectorConfig out;
   out.file = file;
   if (!node.IsDefined()) return out;
-  if (!node.IsMap()) model::throw_config_error(model::source_location(file, node, prefix), "expected a section (a map of key: value)");
+  if (!node.IsMap())
+    model::throw_config_error(model::source_location(file, node, prefix), "expected a section (a map of key: value)");
   std::vector<std::string> known = schema_keys();
   known.push_back("landmarks");
   known.push_back("points");
@@ -125,7 +126,8 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
     const std::string full = dotted(prefix, key);
     if (std::find(known.begin(), known.end(), key) == known.end()) {
       model::throw_config_error(model::source_location(file, kv.first, full),
-           "unknown key" + config::did_you_mean(key, known) + fmt::format(" (known keys: {})", config::join_names(known)));
+                                "unknown key" + config::did_you_mean(key, known) +
+                                    fmt::format(" (known keys: {})", config::join_names(known)));
     }
     if (key == "landmarks" || key == "points") {
       const YAML::Node& v = kv.second;
@@ -135,9 +137,11 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
         std::vector<std::string> names;
         for (std::size_t i = 0; i < v.size(); ++i) {
           const std::string k = fmt::format("{}[{}]", full, i);
-          if (!v[i].IsScalar()) model::throw_config_error(model::source_location(file, v[i], k), "expected a landmark name");
+          if (!v[i].IsScalar())
+            model::throw_config_error(model::source_location(file, v[i], k), "expected a landmark name");
           if (std::find(names.begin(), names.end(), v[i].Scalar()) != names.end()) {
-            model::throw_config_error(model::source_location(file, v[i], k), fmt::format("duplicate landmark '{}'", v[i].Scalar()));
+            model::throw_config_error(model::source_location(file, v[i], k),
+                                      fmt::format("duplicate landmark '{}'", v[i].Scalar()));
           }
           names.push_back(v[i].Scalar());
           out.locations.emplace_back(fmt::format("landmarks[{}]", i), model::source_location(file, v[i], k));
@@ -178,7 +182,8 @@ ContactDetectorConfig load_contact_config(const YAML::Node& node, const std::str
     const std::string top = key.substr(0, key.find('['));
     // The key itself, else (a required key that is missing) the scenario that requires it, else the section.
     const YAML::Node at = node[top].IsDefined() ? node[top] : node["scenario"].IsDefined() ? node["scenario"] : node;
-    model::throw_config_error(model::source_location(file, at, dotted(prefix, key)), problem.substr(problem.find(':') + 2));
+    model::throw_config_error(model::source_location(file, at, dotted(prefix, key)),
+                              problem.substr(problem.find(':') + 2));
   }
   return out;
 }
@@ -229,9 +234,10 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
       std::vector<std::string> names;
       for (const model::Segment& s : model.segments()) names.push_back(s.name);
       for (const model::Landmark& l : model.landmarks()) names.push_back(l.name);
-      model::throw_config_error(where(config_, "fixed"), fmt::format("'{}' is neither a segment nor a landmark of model '{}'{}",
-                                                config_.params.fixed, model.name(),
-                                                config::did_you_mean(config_.params.fixed, names)));
+      model::throw_config_error(
+          where(config_, "fixed"),
+          fmt::format("'{}' is neither a segment nor a landmark of model '{}'{}", config_.params.fixed, model.name(),
+                      config::did_you_mean(config_.params.fixed, names)));
     }
   }
   if (fixed_segment) {

@@ -75,11 +75,13 @@ class Transition {
   }
   template <class K>
   void add_noise(BlockRef<K> b, double variance) {
-    add_noise(b, b, Eigen::Matrix<double, K::kErr, K::kErr>(variance * Eigen::Matrix<double, K::kErr, K::kErr>::Identity()));
+    add_noise(b, b,
+              Eigen::Matrix<double, K::kErr, K::kErr>(variance * Eigen::Matrix<double, K::kErr, K::kErr>::Identity()));
   }
 
   // Fixed-size kernels, chosen at set() where the block sizes are compile-time constants:
-  //   rows: dst.middleRows(at, R) += F * P.middleRows(col, C);  cols: dst.middleCols(at, R) += P.middleCols(col, C) F^T.
+  //   rows: dst.middleRows(at, R) += F * P.middleRows(col, C);  cols: dst.middleCols(at, R) += P.middleCols(col, C)
+  //   F^T.
   using Kernel = void (*)(Eigen::MatrixXd& dst, int at, const double* F, const Eigen::MatrixXd& P, int col);
   struct Entry {
     int row, rows, col, cols;
@@ -98,7 +100,8 @@ class Transition {
   template <int R, int C>
   static void rows_kernel(Eigen::MatrixXd& dst, int at, const double* F, const Eigen::MatrixXd& P, int col) {
     // Coefficient-based: the inner dimension C is a small constant, so this beats the blocked GEMM at any n.
-    dst.middleRows<R>(at).noalias() += Eigen::Map<const Eigen::Matrix<double, R, C>>(F).lazyProduct(P.middleRows<C>(col));
+    dst.middleRows<R>(at).noalias() +=
+        Eigen::Map<const Eigen::Matrix<double, R, C>>(F).lazyProduct(P.middleRows<C>(col));
   }
   template <int R, int C>
   static void cols_kernel(Eigen::MatrixXd& dst, int at, const double* F, const Eigen::MatrixXd& P, int col) {
