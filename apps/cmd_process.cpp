@@ -99,8 +99,7 @@ int run_process(const ProcessCliOptions& o) {
   }
   {
     std::ofstream out(dir / "joint_angles.csv");
-    const model::SkeletonModel model = model::SkeletonModel::load(
-        o.model_path.empty() ? model::default_model_path(r.body.model) : o.model_path, r.body.body);
+    const model::SkeletonModel& model = *r.model;
     out << "t";
     const std::vector<model::JointAngles>& first = r.joint_angles.empty() ? std::vector<model::JointAngles>{}
                                                                            : r.joint_angles.front();

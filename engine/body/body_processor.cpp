@@ -48,7 +48,8 @@ ProcessResult process_recording(const std::string& path, const ProcessOptions& o
     }
     model_path = model::default_model_path(name);
   }
-  const model::SkeletonModel model = model_for_recording(rec.header, model_path);
+  out.model = std::make_shared<const model::SkeletonModel>(model_for_recording(rec.header, model_path));
+  const model::SkeletonModel& model = *out.model;  // outlives the layout, the filter and the joint angles' names
   out.calibration = calibrate_recording(model, rec, options.calibration, options.ahrs);
   const CalibrationResult& cal = out.calibration;
 

@@ -9,6 +9,7 @@
 //      (contact_detector.h), whose contacts the filter applies at its next correction
 //   -> the six quantities of every segment, the centre of mass, the contacts, the joint angles.
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -42,6 +43,8 @@ struct SensorReport {
 };
 
 struct ProcessResult {
+  // The model the recording was processed with (scaled to its subject); joint_angles' names point into it.
+  std::shared_ptr<const model::SkeletonModel> model;
   io::BodyKinematics body;                       // segments, CoM, contacts (the results file)
   std::vector<std::vector<model::JointAngles>> joint_angles;  // per frame, model joint order
   CalibrationResult calibration;

@@ -23,7 +23,8 @@ set_tests_properties(cli.config_wrong_type PROPERTIES PASS_REGULAR_EXPRESSION "w
 add_test(NAME cli.malformed_csv COMMAND kinetrack orient --imu ${FIX}/malformed_imu.csv -o malformed_out.csv)
 set_tests_properties(cli.malformed_csv PROPERTIES PASS_REGULAR_EXPRESSION "malformed_imu.csv:4: column acc_y")
 
-foreach(check config_roundtrip orient_rows bad_rows out_of_order units import_info scorer_crosscheck simulate)
+foreach(check config_roundtrip orient_rows bad_rows out_of_order units import_info scorer_crosscheck simulate
+              process)
   add_test(NAME cli.${check} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_check.sh ${KT} ${PROJECT_SOURCE_DIR} ${check})
   set_tests_properties(cli.${check} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()

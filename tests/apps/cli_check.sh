@@ -133,5 +133,30 @@ case "$check" in
     cat "$tmp/log"
     [ "$rc" = 2 ]
     grep -q "did you mean 'full_body'" "$tmp/log" ;;
+  process)
+    # The full-body engine on a simulated recording: every output file, readable, with the names the model gives;
+    # the sensored segments tracked within a few degrees (body_processor_test guards the accuracy itself).
+    walk="$src/data/mocap/cmu_02_01_walk.bvh"
+    "$kt" simulate --motion "$walk" --suit full_body_mtx --seed 2 -o "$tmp/w.ktr" --progress off > /dev/null
+    "$kt" process "$tmp/w.ktr" -o "$tmp/out" --declination 3 -q | tee "$tmp/log"
+    grep -q "calibration: good" "$tmp/log"
+    for f in results.ktr segment_orientation.csv segment_position.csv segment_velocity.csv segment_acceleration.csv \
+             segment_angular_velocity.csv segment_angular_acceleration.csv joint_angles.csv centre_of_mass.csv \
+             contacts.csv summary.json calibration.txt; do
+      [ -s "$tmp/out/$f" ] || { echo "missing $f"; exit 1; }
+    done
+    head -1 "$tmp/out/joint_angles.csv" | grep -q ",jRightKnee_flexion,jRightKnee_adduction,jRightKnee_internal_rotation"
+    head -1 "$tmp/out/segment_orientation.csv" | grep -q "^t,Pelvis_qw,Pelvis_qx,Pelvis_qy,Pelvis_qz,L5_qw"
+    [ "$(wc -l < "$tmp/out/joint_angles.csv")" = "$(wc -l < "$tmp/out/segment_position.csv")" ]
+    "$kt" info "$tmp/out/results.ktr" > "$tmp/info.txt"
+    grep -q "segment_kinematics" "$tmp/info.txt"
+    "$kt" evaluate body --truth "$tmp/w_truth.ktr" --est "$tmp/out/results.ktr" --json "$tmp/m.json" > /dev/null
+    command -v python3 > /dev/null || { echo "skip: no python3 to read the JSON"; exit 77; }
+    python3 -c "import json; d=json.load(open('$tmp/m.json')); s=d['summary']['sensored']; assert s['segments'] == 17 and s['orientation_total_rmse_deg'] < 5.0, s"
+    set +e
+    "$kt" process "$tmp/w.ktr" -o "$tmp/bad" --config "$src/tests/apps/fixtures/bad_key.yaml" 2> "$tmp/log"; rc=$?
+    set -e
+    cat "$tmp/log"
+    [ "$rc" = 2 ] ;;
   *) echo "unknown check $check"; exit 2 ;;
 esac
