@@ -20,6 +20,7 @@
 
 #include "engine/math/so3.h"
 #include "io/bvh.h"
+#include "tests/testing/rk4.h"
 
 // Counts heap allocations, to prove that evaluate() is allocation-free (the only replacement in this binary). The
 // replaced new and delete are a matched malloc/free pair; GCC's -Wmismatched-new-delete cannot see that once they
@@ -82,9 +83,6 @@ double rk4_orientation_error(const MotionTruth& truth, double rate_hz) {
   truth.evaluate(0.0, s1);
   std::vector<Quaterniond> q(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) q[static_cast<std::size_t>(i)] = s1[static_cast<std::size_t>(i)].q_GB;
-  const auto f = [](const Quaterniond& qa, const Vector3d& w) {
-    return Eigen::Vector4d(0.5 * (qa * Quaterniond(0, w.x(), w.y(), w.z())).coeffs());
-  };
   double worst = 0.0;
   for (int k = 0; (k + 1) * dt <= truth.t_end_s(); ++k) {
     const double t = k * dt;
@@ -92,11 +90,7 @@ double rk4_orientation_error(const MotionTruth& truth, double rate_hz) {
     truth.evaluate(t + dt / 2, s2);
     truth.evaluate(t + dt, s4);
     for (std::size_t i = 0; i < q.size(); ++i) {
-      const Eigen::Vector4d k1 = f(q[i], s1[i].w_B);
-      const Eigen::Vector4d k2 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 2 * k1)), s2[i].w_B);
-      const Eigen::Vector4d k3 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 2 * k2)), s2[i].w_B);
-      const Eigen::Vector4d k4 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt * k3)), s4[i].w_B);
-      q[i] = Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))).normalized();
+      q[i] = test::rk4_quaternion_step(q[i], s1[i].w_B, s2[i].w_B, s4[i].w_B, dt);
       worst = std::max(worst, rotation_error(q[i], s4[i].q_GB));
     }
   }

@@ -15,6 +15,7 @@
 
 #include "config/config.h"
 #include "engine/math/so3.h"
+#include "tests/testing/rk4.h"
 
 namespace kt::sim {
 namespace {
@@ -438,9 +439,6 @@ StrapdownError strapdown(const SessionTruth& s, double rate_hz) {
     p.push_back(x.p_G);
     v.push_back(x.v_G);
   }
-  const auto f = [](const Quaterniond& qa, const Vector3d& w) {
-    return Eigen::Vector4d(0.5 * (qa * Quaterniond(0, w.x(), w.y(), w.z())).coeffs());
-  };
   StrapdownError e;
   for (int k = 0; (k + 1) * dt <= s.t_end_s(); ++k) {
     const double t = k * dt;
@@ -448,11 +446,7 @@ StrapdownError strapdown(const SessionTruth& s, double rate_hz) {
     s.evaluate(t + dt / 2, s2);
     s.evaluate(t + dt, s4);
     for (std::size_t i = 0; i < q.size(); ++i) {
-      const Eigen::Vector4d k1 = f(q[i], s1[i].w_B);
-      const Eigen::Vector4d k2 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 2 * k1)), s2[i].w_B);
-      const Eigen::Vector4d k3 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 2 * k2)), s2[i].w_B);
-      const Eigen::Vector4d k4 = f(Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt * k3)), s4[i].w_B);
-      q[i] = Quaterniond(Eigen::Vector4d(q[i].coeffs() + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))).normalized();
+      q[i] = test::rk4_quaternion_step(q[i], s1[i].w_B, s2[i].w_B, s4[i].w_B, dt);
       // (p, v) driven by a time function a(t): RK4 is Simpson's rule
       p[i] += dt * v[i] + dt * dt / 6 * (s1[i].a_G + 2 * s2[i].a_G);
       v[i] += dt / 6 * (s1[i].a_G + 4 * s2[i].a_G + s4[i].a_G);
