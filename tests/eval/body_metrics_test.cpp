@@ -1,6 +1,7 @@
 // Full-body metrics (eval/body_metrics.h) on synthetic known errors: a constant 5 deg rotation gives 5 deg, a 2 cm
 // offset gives 2 cm, 1 m of drift over 100 m is 1 %, contacts with known TP/FP/FN, the phase window, time matching.
 #include "eval/body_metrics.h"
+#include "tests/testing/human23.h"
 
 #include <gtest/gtest.h>
 
@@ -17,11 +18,7 @@ using Eigen::Vector3d;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-const model::SkeletonModel& human23() {
-  static const model::SkeletonModel m =
-      model::SkeletonModel::load(model::default_model_path("human23"), model::BodyDimensions{});
-  return m;
-}
+using test::human23;
 
 // 100 s of walking north at 1 m/s, sampled at 10 Hz (1001 samples): the model's FK with the knees flexing
 // sinusoidally, two heel contacts alternating every second, and a motion phase from 20 s to 80 s.

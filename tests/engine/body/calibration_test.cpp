@@ -15,6 +15,7 @@
 #include "io/recording.h"
 #include "sim/simulation.h"
 #include "tests/testing/temp_dir_test.h"
+#include "tests/testing/human23.h"
 
 namespace kt::body {
 namespace {
@@ -256,11 +257,7 @@ namespace {
 
 // ---- functional forearm axis on synthesised signals --------------------------------------------------------------
 
-const model::SkeletonModel& human23() {
-  static const model::SkeletonModel m =
-      model::SkeletonModel::load(model::default_model_path("human23"), model::BodyDimensions{});
-  return m;
-}
+using test::human23;
 
 // Exact IMU samples of a sensor with orientation q_GS(t) at rest in translation: w_S by a central difference of
 // q_GS (h = 1e-5 s: error ~1e-9 rad/s), f_S = R_SG (0, 0, g), m_S = R_SG m_G.

@@ -9,6 +9,7 @@
 
 #include "config/config.h"
 #include "engine/math/so3.h"
+#include "tests/testing/human23.h"
 
 namespace kt::sim {
 namespace {
@@ -18,11 +19,7 @@ using Eigen::Vector3d;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-const model::SkeletonModel& human() {
-  static const model::SkeletonModel m =
-      model::SkeletonModel::load(model::default_model_path("human23"), model::BodyDimensions{});
-  return m;
-}
+const model::SkeletonModel& human() { return test::human23(); }
 
 SuitConfig parse(const std::string& text) { return load_suit(config::load_string(text, "suit.yaml"), "suit.yaml", human()); }
 
