@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <map>
 
+#include "aiding/uwb.h"
 #include "config/config.h"
 
 namespace kt::aiding {
@@ -416,7 +417,8 @@ StreamDescription describe_stream(const io::StreamInfo& s) {
 }
 
 AidingStream merge_streams(const std::vector<const AidingStream*>& in,
-                           const std::vector<std::vector<std::string>>& channel_names, StreamDescription info) {
+                           const std::vector<std::vector<std::string>>& channel_names, StreamDescription info,
+                           MergeFlags flags) {
   std::map<Timestamp, std::size_t> rows;
   for (const AidingStream* s : in)
     for (Timestamp t : s->t) rows.emplace(t, 0);
@@ -437,14 +439,24 @@ AidingStream merge_streams(const std::vector<const AidingStream*>& in,
   out.values.assign(rows.size() * width, std::nan(""));
   out.flags.assign(rows.size(), 0u);
   std::size_t col = 0;
+  std::uint64_t unmerged = 0;
   for (const AidingStream* s : in) {
     const std::size_t n = s->channels();
     for (std::size_t j = 0; j < s->size(); ++j) {
       const std::size_t row = rows.at(s->t[j]);
       for (std::size_t c = 0; c < n; ++c) out.values[row * width + col + c] = s->values[j * n + c];
+      if (flags != MergeFlags::kPerChannelNlos || j >= s->flags.size() || s->flags[j] == 0) continue;
+      for (std::size_t c = 0; c < n; ++c) {
+        if (!uwb_channel_flagged(s->flags[j], static_cast<int>(c))) continue;
+        if (col + c < static_cast<std::size_t>(kUwbReaderFlagCount))
+          out.flags[row] |= 1u << (kUwbReaderFlagBase + static_cast<int>(col + c));
+        else
+          ++unmerged;
+      }
     }
     col += n;
   }
+  if (unmerged > 0) out.info.device["nlos_flags_unmerged"] = unmerged;
   return out;
 }
 
@@ -494,7 +506,7 @@ std::vector<AidingStream> merge_uwb_reader_streams(const std::vector<AidingStrea
         n.push_back(std::string(tdoa ? "tdoa_" : "range_") + reader + (c == 0 ? "" : "_" + d.channel_names[c]));
       names.push_back(std::move(n));
     }
-    out.push_back(merge_streams(in, names, info));
+    out.push_back(merge_streams(in, names, info, MergeFlags::kPerChannelNlos));
   }
   return out;
 }

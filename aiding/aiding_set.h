@@ -157,13 +157,22 @@ class AidingSet {
 // The description a module binds to, from a native recording's stream header (name, type, site, channels, device).
 StreamDescription describe_stream(const io::StreamInfo& s);
 
+// How the members' sample flags enter the merged rows (merge_streams):
+//   kNone            the rows carry 0 (a member's row-wide flag has no place in a row of other members);
+//   kPerChannelNlos  the UWB per-reader NLOS bits (aiding/uwb.h, "Device flags"): member channel c' that its own
+//                    flags mark NLOS (its bit 8 + c', or bit 0 when it sets no per-reader bit) sets bit 8 + c of
+//                    the row, c its merged column. A flagged column c >= kUwbReaderFlagCount (24) has no bit: it is
+//                    counted in the merged device JSON `nlos_flags_unmerged` (absent when 0). Bit 0 stays clear
+//                    (it would flag every reader of the row).
+enum class MergeFlags { kNone, kPerChannelNlos };
+
 // Merges per-device streams sampled on one schedule (UWB: one per reader; markers: one per marker) into one stream
 // with a row per distinct time stamp, NaN where a stream has no sample at that time. `channel_names` gives, per
 // input stream, the names of its channels in the merged stream; `info` the merged stream's name, type, site and
-// device (its channel names and units are replaced). Flags are not merged (a per-channel flag has no place in a
-// row): the merged rows carry 0.
+// device (its channel names and units are replaced); `flags` how the members' flags are carried (above).
 AidingStream merge_streams(const std::vector<const AidingStream*>& in,
-                           const std::vector<std::vector<std::string>>& channel_names, StreamDescription info);
+                           const std::vector<std::vector<std::string>>& channel_names, StreamDescription info,
+                           MergeFlags flags = MergeFlags::kNone);
 
 // UWB per-reader streams (the simulator's and a recorder's `uwb_<tag>_<reader>`: type uwb_range or uwb_tdoa, one
 // channel, device JSON `tag`, `reader`, `reader_p_G`): true for such a stream (a non-empty device `reader`).
@@ -173,7 +182,8 @@ std::string uwb_merged_stream_name(const StreamDescription& d);
 // Every tag's per-reader streams among `streams` (grouped by device `tag` and type, in input order) merged into one
 // stream "uwb_<tag>" (aiding/uwb.h): a channel per reader, `range_<reader>` or `tdoa_<reader>`, the device JSON
 // `readers: [{name, p_G}]` plus the first stream's model, mode, tag, tag_segment, tag_r_B, reference_reader and
-// reference_p_G, the site its tag_segment. Streams that are not per-reader UWB streams are ignored.
+// reference_p_G, the site its tag_segment, each reader's NLOS flag as the row's bit 8 + i
+// (MergeFlags::kPerChannelNlos). Streams that are not per-reader UWB streams are ignored.
 std::vector<AidingStream> merge_uwb_reader_streams(const std::vector<AidingStream>& streams);
 
 }  // namespace kt::aiding

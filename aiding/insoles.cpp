@@ -17,7 +17,9 @@ const config::Schema<InsoleParams>& insole_schema() {
           .add("zupt_sigma_mps", &InsoleParams::zupt_sigma_mps, "m/s", "zero-velocity sigma per axis", {1e-5, 10.0})
           .add("zero_velocity", &InsoleParams::zero_velocity, "apply the zero-velocity update in stance")
           .add("zero_velocity_point", &InsoleParams::zero_velocity_point,
-               "where the foot is at rest in stance: cop (measured centre of pressure) or mount", {"cop", "mount"});
+               "where the foot is at rest in stance: cop (measured centre of pressure) or mount", {"cop", "mount"})
+          .add("contact_evidence", &InsoleParams::contact_evidence,
+               "report stance and swing to the host's contact detector");
   return s;
 }
 
@@ -134,16 +136,27 @@ void InsoleModule::process(const Sample& sample, Context& ctx) {
   }
   ++samples_;
   const bool stance = det_.update(sample.t.seconds(), f, params_);
+  Vec3 c_B(std::nan(""), 0.0, 0.0);
+  if (cop_[0] >= 0 && cop_[1] >= 0 && cop_[2] >= 0)
+    for (int k = 0; k < 3; ++k) c_B[k] = sample.values[static_cast<std::size_t>(cop_[k])];
+  // A loaded foot's CoP lies on the sole, within a foot length of the ankle; anything else is not a CoP.
+  const bool cop_plausible = c_B.allFinite() && c_B.norm() < 0.5;
+  if (params_.contact_evidence) {
+    ContactReport r;
+    r.t = sample.t;
+    r.in_stance = stance;
+    r.unloaded = !stance && f / (params_.body_mass_kg * params_.gravity_mps2) < params_.stance_off;
+    r.force_N = f;
+    if (stance && cop_plausible) r.cop_B = c_B;
+    ctx.host().report_contact(ctx.mount(), r);
+    ++contact_reports_;
+  }
   if (!stance) return;
   ++stance_samples_;
   if (!params_.zero_velocity) return;
   ++zupts_;
   if (params_.zero_velocity_point == "cop") {
-    Vec3 c_B(std::nan(""), 0.0, 0.0);
-    if (cop_[0] >= 0 && cop_[1] >= 0 && cop_[2] >= 0)
-      for (int k = 0; k < 3; ++k) c_B[k] = sample.values[static_cast<std::size_t>(cop_[k])];
-    // A loaded foot's CoP lies on the sole, within a foot length of the ankle; anything else is not a CoP.
-    if (cop_ok_ && c_B.allFinite() && c_B.norm() < 0.5) {
+    if (cop_ok_ && cop_plausible) {
       Host& h = ctx.host();
       const std::array<PointState, 3> axes = {h.point(axes_[0]), h.point(axes_[1]), h.point(axes_[2])};
       ctx.update(ch_, insole_zero_velocity_at(h.point(origin_), axes, kAxisStep, c_B, params_.zupt_sigma_mps));
@@ -162,18 +175,19 @@ std::vector<Counter> InsoleModule::counters() const {
           {"stance_phases", det_.phases().size()},
           {"zero_velocity_updates", zupts_},
           {"cop_updates", cop_zupts_},
-          {"cop_fallbacks", cop_fallbacks_}};
+          {"cop_fallbacks", cop_fallbacks_},
+          {"contact_reports", contact_reports_}};
 }
 
 void InsoleModule::save(std::vector<double>& m) const {
   m.assign({det_.in_stance() ? 1.0 : 0.0, det_.stance_start_s(), static_cast<double>(samples_),
             static_cast<double>(non_finite_), static_cast<double>(stance_samples_), static_cast<double>(zupts_),
             static_cast<double>(det_.phases().size()), static_cast<double>(cop_zupts_),
-            static_cast<double>(cop_fallbacks_)});
+            static_cast<double>(cop_fallbacks_), static_cast<double>(contact_reports_)});
 }
 
 void InsoleModule::restore(const std::vector<double>& m) {
-  if (m.size() != 9) return;
+  if (m.size() != 10) return;
   det_.set(m[0] != 0.0, m[1]);
   samples_ = static_cast<std::uint64_t>(m[2]);
   non_finite_ = static_cast<std::uint64_t>(m[3]);
@@ -181,6 +195,7 @@ void InsoleModule::restore(const std::vector<double>& m) {
   zupts_ = static_cast<std::uint64_t>(m[5]);
   cop_zupts_ = static_cast<std::uint64_t>(m[7]);
   cop_fallbacks_ = static_cast<std::uint64_t>(m[8]);
+  contact_reports_ = static_cast<std::uint64_t>(m[9]);
   const std::size_t phases = static_cast<std::size_t>(m[6]);
   if (det_.phases().size() > phases) det_.phases().resize(phases);  // phases closed after the checkpoint: replayed
 }

@@ -24,6 +24,14 @@
 // (counted: cop_fallbacks). With zero_velocity_point: mount, c is always the mount (foot origin + lever_arm). On the
 // rigid-body host this is a ZUPT when the navigated IMU is on that foot (the foot must be the navigated segment).
 //
+// Contact evidence (contact_evidence: true, the default): every sample with a finite force is reported to the host
+// at its time of validity (Host::report_contact, aiding/module.h ContactReport) for the host's contact detector:
+// in_stance = the hysteresis state, unloaded = not in stance and f_n < stance_off (a load between the thresholds
+// while not in stance is undecided), force_N, and cop_B when it is a plausible CoP (finite, within 0.5 m of the
+// foot origin; else NaN). A non-finite force reports nothing: the host's evidence goes stale and its own detection
+// takes over. The full-body engine makes the site nearest the CoP a contact in stance and forbids the foot's
+// contacts in swing (docs/contact_detection.md); the rigid-body navigator ignores reports.
+//
 // Accuracy, statistically: insole force noise of a few N (Moticon OpenGo, novel pedar, 50-100 Hz); the zero-velocity
 // sigma (0.02 m/s) covers the foot's residual roll-over motion in mid-stance (Foxlin 2005; Skog et al., IEEE TBME
 // 2010, SHOE).
@@ -46,6 +54,7 @@ struct InsoleParams {
   double zupt_sigma_mps = 0.02; // m/s, per axis
   bool zero_velocity = true;    // apply the zero-velocity update in stance
   std::string zero_velocity_point = "cop";  // cop (the measured centre of pressure) | mount (the fixed mount point)
+  bool contact_evidence = true;  // report stance / swing to the host's contact detector (Host::report_contact)
 };
 const config::Schema<InsoleParams>& insole_schema();
 
@@ -102,7 +111,8 @@ class InsoleModule final : public Module {
   bool cop_ok_ = false;        // the CoP points resolved on the host
   MountHandle origin_{}, axes_[3] = {};
   StanceDetector det_;
-  std::uint64_t samples_ = 0, non_finite_ = 0, stance_samples_ = 0, zupts_ = 0, cop_zupts_ = 0, cop_fallbacks_ = 0;
+  std::uint64_t samples_ = 0, non_finite_ = 0, stance_samples_ = 0, zupts_ = 0, cop_zupts_ = 0, cop_fallbacks_ = 0,
+                contact_reports_ = 0;
 };
 
 }  // namespace kt::aiding

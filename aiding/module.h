@@ -36,6 +36,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <span>
@@ -55,7 +56,9 @@ using Mat3 = Eigen::Matrix3d;
 
 // Bumped whenever a type of this header changes layout or a virtual function changes; a plugin built against
 // another version is refused at load time (see kinetrack_aiding_register below).
-inline constexpr int kApiVersion = 1;
+//   1: the first API;
+//   2: Host::report_contact and ContactReport (a module's contact evidence for the host's contact detector).
+inline constexpr int kApiVersion = 2;
 
 // ---------------------------------------------------------------------------------------------------------------
 // What a host exposes
@@ -113,6 +116,23 @@ void add_host_jacobian(eskf::Measurement<M>& m, const Eigen::Matrix<double, M, 3
   }
 }
 
+// A module's evidence about the ground contact of the mount's segment (a pressure insole, a force plate, a foot
+// switch), at the sample's time of validity. Three cases, in this order:
+//   in_stance                 the segment is loaded (stance): it touches the ground, at cop_B where that is finite;
+//   !in_stance && unloaded    the load is below the module's release threshold (swing): it touches nothing;
+//   otherwise                 undecided (a load between the thresholds): the host decides as without the report.
+// Which of the host's contact sites that means is the host's business (the full-body engine: the contact candidates
+// of the segment and its distal segments, docs/contact_detection.md). A host without a contact detector ignores
+// reports. A report is evidence for a short while only: the host holds each for its own time-out, so a dropout or a
+// stream that stopped falls back to the host's own detection.
+struct ContactReport {
+  Timestamp t;                // time of validity, session clock
+  bool in_stance = false;     // the module's stance decision
+  bool unloaded = false;      // the load is below the release threshold: the segment touches nothing
+  double force_N = std::numeric_limits<double>::quiet_NaN();  // N, the vertical load (NaN: not measured)
+  Vec3 cop_B = Vec3::Constant(std::numeric_limits<double>::quiet_NaN());  // m, centre of pressure, segment frame B
+};
+
 // The local geodetic frame every module shares: G (NWU) tangent at an origin, through GeographicLib's
 // LocalCartesian (ENU) rotated to NWU (aiding/geodetic.h implements it). The origin is configured, taken from the
 // recording, or set by the first GNSS fix.
@@ -155,6 +175,12 @@ class Host {
     (void)block;
     (void)value;
     return false;
+  }
+  // A module's contact evidence for the segment of `mount` (see ContactReport), at report.t, the sample's time of
+  // validity. The default (a host without a contact detector, the rigid-body navigator) ignores it.
+  virtual void report_contact(MountHandle mount, const ContactReport& report) {
+    (void)mount;
+    (void)report;
   }
 };
 

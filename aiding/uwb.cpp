@@ -13,8 +13,6 @@
 namespace kt::aiding {
 
 namespace {
-constexpr std::uint32_t kFlagNlosBit = 1u << 0;  // the device's NLOS flag (docs/aiding_synthesis.md, SampleFlag)
-constexpr std::uint32_t kFlagReaderBits = 0xFFFFFF00u;  // bit 8 + i: reader i's own NLOS flag (live DWM1001 feed)
 constexpr double kDegToRad = 0.017453292519943295;
 constexpr double kRereferenceMargin = 0.05;  // a reader replaces the stream's reference when this much likelier LOS
 constexpr double kMaxExcessShare = 0.95;     // Var[B|z] is clamped below this share of S (see uwb.h, "NLOS")
@@ -498,16 +496,21 @@ double UwbModule::nlos_prior(std::size_t k, double t_s, bool shadowed, bool wind
   return std::clamp(g, 1e-6, 1.0 - 1e-6);
 }
 
-std::vector<bool> UwbModule::window_test(const std::vector<std::size_t>& readers, double t_s,
-                                         std::size_t absolute) const {
+void UwbModule::window_test(const std::vector<std::size_t>& readers, double t_s, std::size_t absolute) {
   // Each reader's mean normalised innovation over the window, relative to the median of the epoch's readers: a
   // state error common to all (the vertical under a flat grid) is not NLOS, so at most half the readers are
   // flagged. The reader `absolute` (tdoa: the stream's reference, whose innovations are already relative to the
   // others) is tested on its own mean.
-  std::vector<bool> out(readers.size(), false);
-  std::vector<double> mean(readers.size(), 0.0), means;
-  std::vector<int> n(readers.size(), 0);
-  std::vector<bool> ok(readers.size(), false);
+  std::vector<char>& out = win_;
+  std::vector<double>& mean = win_mean_;
+  std::vector<double>& means = win_means_;
+  std::vector<int>& n = win_n_;
+  std::vector<char>& ok = win_ok_;
+  out.assign(readers.size(), 0);
+  mean.assign(readers.size(), 0.0);
+  means.clear();
+  n.assign(readers.size(), 0);
+  ok.assign(readers.size(), 0);
   for (std::size_t i = 0; i < readers.size(); ++i) {
     ok[i] = window_mean(readers[i], t_s, mean[i], n[i]);
     if (ok[i] && readers[i] != absolute) means.push_back(mean[i]);
@@ -522,7 +525,6 @@ std::vector<bool> UwbModule::window_test(const std::vector<std::size_t>& readers
     const double rel = readers[i] == absolute ? mean[i] : (means.size() >= 3 ? mean[i] - median : 0.0);
     out[i] = rel * std::sqrt(static_cast<double>(n[i])) > params_.nlos_window_z;
   }
-  return out;
 }
 
 void UwbModule::record_innovation(std::size_t k, double t_s, double e) {
@@ -548,7 +550,8 @@ double innovation_variance(Context& ctx, eskf::Measurement<1> m) {
 void UwbModule::process(const Sample& sample, Context& ctx) {
   ++mem_.epochs;
   // The valid values of this epoch.
-  std::vector<int> valid;
+  std::vector<int>& valid = valid_;
+  valid.clear();
   for (std::size_t c = 0; c < readers_.size() && c < sample.values.size(); ++c) {
     const double z = sample.values[c];
     if (!std::isfinite(z)) continue;  // no range from this reader at this epoch (a merged stream's gap)
@@ -560,15 +563,11 @@ void UwbModule::process(const Sample& sample, Context& ctx) {
   }
   if (valid.empty()) return;
   // Device NLOS flags: per reader (bit 8 + i) when the device sets any, else bit 0 for the whole epoch.
-  const bool per_reader_flags = (sample.flags & kFlagReaderBits) != 0;
-  const auto flagged = [&](int c) {
-    if (per_reader_flags) return c < 24 && (sample.flags & (1u << (8 + c))) != 0;
-    return (sample.flags & kFlagNlosBit) != 0;
-  };
+  const auto flagged = [&](int c) { return uwb_channel_flagged(sample.flags, c); };
   std::uint32_t flag_mask = 0;  // bit c: reader c flagged (c < 32)
   {
-    std::vector<int> kept;
-    for (int c : valid) {
+    std::size_t kept = 0;  // compacted in place, order kept
+    for (const int c : valid) {
       if (flagged(c)) {
         ++mem_.flagged_nlos;
         if (c < 32) flag_mask |= 1u << c;
@@ -577,9 +576,9 @@ void UwbModule::process(const Sample& sample, Context& ctx) {
           continue;
         }
       }
-      kept.push_back(c);
+      valid[kept++] = c;
     }
-    valid.swap(kept);
+    valid.resize(kept);
   }
   if (valid.empty()) return;
   const double sigma = params_.sigma_m;
@@ -591,8 +590,10 @@ void UwbModule::process(const Sample& sample, Context& ctx) {
       ++mem_.init_waiting;
       return;
     }
-    std::vector<Vec3> rp;
-    std::vector<double> z;
+    std::vector<Vec3>& rp = rp_;
+    std::vector<double>& z = z_;
+    rp.clear();
+    z.clear();
     Vec3 centre = Vec3::Zero();
     for (int c : valid) {
       rp.push_back(readers_[static_cast<std::size_t>(c)].p_G);
@@ -623,8 +624,10 @@ void UwbModule::process(const Sample& sample, Context& ctx) {
 
   Host& host = ctx.host();
   if (!host.heading_known()) {
-    std::vector<Vec3> rp;
-    std::vector<double> z;
+    std::vector<Vec3>& rp = rp_;
+    std::vector<double>& z = z_;
+    rp.clear();
+    z.clear();
     for (int c : valid) {
       rp.push_back(readers_[static_cast<std::size_t>(c)].p_G);
       z.push_back(sample.values[static_cast<std::size_t>(c)]);
@@ -715,12 +718,9 @@ void UwbModule::process_ranges(const Sample& sample, const std::vector<int>& val
   // Body shadow: only with a known heading (before it the segment's yaw, hence its normal, is arbitrary).
   const bool shadow = params_.body_shadow && ctx.host().heading_known() && normal_B_.norm() > 0.0;
   const double margin = params_.shadow_margin_deg * kDegToRad;
-  struct Item {
-    int c;
-    double prior, sigma;
-    bool shadowed, window;
-  };
-  std::vector<Item> items;
+  using Item = RangeItem;
+  std::vector<Item>& items = range_items_;
+  items.clear();
   {
     const PointState pt = ctx.point();
     const Vec3 p_tag = uwb_tag_position(pt, lever_state(st));
@@ -739,12 +739,13 @@ void UwbModule::process_ranges(const Sample& sample, const std::vector<int>& val
       Item it{c, 0.0, s, shadowed, false};
       items.push_back(it);
     }
-    std::vector<std::size_t> ks;
+    std::vector<std::size_t>& ks = ks_;
+    ks.clear();
     for (const Item& it : items) ks.push_back(static_cast<std::size_t>(it.c));
-    const std::vector<bool> win = window_test(ks, t_s, rs_.size());
+    window_test(ks, t_s, rs_.size());
     for (std::size_t i = 0; i < items.size(); ++i) {
       Item& it = items[i];
-      it.window = win[i];
+      it.window = win_[i] != 0;
       it.prior = nlos_prior(ks[i], t_s, it.shadowed, it.window);
       if (it.window) {
         ++mem_.window_nlos;
@@ -753,7 +754,13 @@ void UwbModule::process_ranges(const Sample& sample, const std::vector<int>& val
     }
   }
   // The likely line-of-sight readers first: they pin the state the doubtful ones are judged against.
-  std::stable_sort(items.begin(), items.end(), [](const Item& a, const Item& b) { return a.prior < b.prior; });
+  // A stable insertion sort by prior (std::stable_sort's buffer would allocate each epoch; the order is the same).
+  for (std::size_t i = 1; i < items.size(); ++i) {
+    const Item x = items[i];
+    std::size_t j = i;
+    for (; j > 0 && x.prior < items[j - 1].prior; --j) items[j] = items[j - 1];
+    items[j] = x;
+  }
   for (const Item& it : items) {
     const UwbReader& r = readers_[static_cast<std::size_t>(it.c)];
     const double z = sample.values[static_cast<std::size_t>(it.c)];
@@ -803,15 +810,9 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
   const double margin = params_.shadow_margin_deg * kDegToRad;
   const std::size_t kRef = readers_.size();  // the stream's reference in rs_
   // The epoch's readers: the valid channels and the stream's reference (rho_ref = 0).
-  struct Item {
-    std::size_t k;   // reader index (kRef: the stream's reference)
-    Vec3 p_G;
-    double rho;      // d_k (m), 0 for the reference
-    double q;        // m^2, variance of the reader's own timing noise
-    double prior;
-    bool shadowed, window;
-  };
-  std::vector<Item> items;
+  using Item = TdoaItem;
+  std::vector<Item>& items = tdoa_items_;
+  items.clear();
   {
     const PointState pt = ctx.point();
     const Vec3 p_tag = uwb_tag_position(pt, lever());
@@ -841,12 +842,13 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
     }
   }
   {
-    std::vector<std::size_t> ks;
+    std::vector<std::size_t>& ks = ks_;
+    ks.clear();
     for (const Item& it : items) ks.push_back(it.k);
-    const std::vector<bool> win = window_test(ks, t_s, kRef);
+    window_test(ks, t_s, kRef);
     for (std::size_t i = 0; i < items.size(); ++i) {
       Item& it = items[i];
-      it.window = win[i];
+      it.window = win_[i] != 0;
       it.prior = nlos_prior(it.k, t_s, it.shadowed, it.window);
       if (it.window) {
         ++mem_.window_nlos;
@@ -862,7 +864,8 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
   if (items[0].prior <= items[j].prior + kRereferenceMargin) j = 0;
   if (j != 0) ++mem_.rereferenced;
   const Item ref = items[j];
-  std::vector<Item> diff;
+  std::vector<Item>& diff = diff_;
+  diff.clear();
   for (std::size_t i = 0; i < items.size(); ++i)
     if (i != j) diff.push_back(items[i]);
   const int n = static_cast<int>(diff.size());
@@ -881,8 +884,12 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
   };
   // Per difference: the mixture (or weighting) on its marginal innovation; the reader's own variance grows by what
   // its scalar posterior adds, its residual loses E[B|z].
-  Eigen::VectorXd q(n), beta = Eigen::VectorXd::Zero(n);
-  std::vector<double> e_all;
+  Eigen::VectorXd& q = q_;
+  Eigen::VectorXd& beta = beta_;
+  q.resize(n);
+  beta.setZero(n);
+  std::vector<double>& e_all = e_all_;
+  e_all.clear();
   for (int i = 0; i < n; ++i) {
     Item& it = diff[static_cast<std::size_t>(i)];
     double r = 0.0;
@@ -916,13 +923,18 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
     record_innovation(kRef, t_s, -e_all[e_all.size() / 2]);
   }
   // C = diag(q) + q_j 1 1^T = L L^T; apply L^-1 (r - beta) row by row, each at the current state.
-  Eigen::MatrixXd C = q.asDiagonal();
+  // (Scratch members, the same operations: the results are those of fresh matrices, bit for bit.)
+  Eigen::MatrixXd& C = C_;
+  C = q.asDiagonal();
   C.array() += ref.q;
   C.diagonal().array() += 1e-12;
-  const Eigen::LLT<Eigen::MatrixXd> llt(C);
+  Eigen::LLT<Eigen::MatrixXd>& llt = llt_;
+  llt.compute(C);
   if (llt.info() != Eigen::Success) return;
-  Eigen::VectorXd rv(n);
-  Eigen::MatrixXd G(n, 3);
+  Eigen::VectorXd& rv = rv_;
+  Eigen::MatrixXd& G = G_;
+  rv.resize(n);
+  G.resize(n, 3);
   for (int k = 0; k < n; ++k) {
     for (int i = 0; i < n; ++i) {
       double r = 0.0;
@@ -931,11 +943,11 @@ void UwbModule::process_tdoa(const Sample& sample, const std::vector<int>& valid
       rv(i) = r - beta(i);
       G.row(i) = g;
     }
-    const Eigen::VectorXd y = llt.matrixL().solve(rv);
-    const Eigen::MatrixXd Gw = llt.matrixL().solve(G);
+    y_ = llt.matrixL().solve(rv);
+    Gw_ = llt.matrixL().solve(G);
     eskf::Measurement<1> m;
-    m.residual(0) = y(k);
-    add_tag_jacobian(m, Eigen::RowVector3d(Gw.row(k)), ctx.point(), lever());
+    m.residual(0) = y_(k);
+    add_tag_jacobian(m, Eigen::RowVector3d(Gw_.row(k)), ctx.point(), lever());
     m.noise(0, 0) = 1.0;
     ctx.update(range_ch_, m);
   }

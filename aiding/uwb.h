@@ -63,8 +63,8 @@
 // implausible.
 //
 // Device flags: per-reader bits 8 + i (the live DWM1001 feed sets bit 8 + i when anchor i's quality factor is at or
-// below its nlos_quality, engine/pipeline) apply to reader i; without any such bit, bit 0 applies to every reader of
-// the epoch. With `nlos_flag: reject` a flagged range is skipped, with `inflate` its sigma becomes nlos_sigma_m;
+// below its nlos_quality, engine/pipeline; merge_uwb_reader_streams sets bit 8 + i from reader stream i's own NLOS
+// flag) apply to reader i; without any such bit, bit 0 applies to every reader of the epoch. With `nlos_flag: reject` a flagged range is skipped, with `inflate` its sigma becomes nlos_sigma_m;
 // `ignore` (default) trusts no flag (a simulator's flag is its truth). A channel-quality input beyond that flag is
 // not modelled: the DW1000's first-path vs total received power (a difference above ~6 dB suggests NLOS, Decawave
 // APS006) is neither in the DWM1001 TLV API (a 0-100 quality factor per range only) nor in the simulator.
@@ -125,6 +125,8 @@
 //
 // Accuracy, statistically: a LOS range of a DW1000-class radio has sigma ~0.1 m (datasheet +-10 cm); NLOS through
 // a body adds an Exp-distributed bias of a few tens of cm (Otim et al., Electronics 2019).
+#include <Eigen/Cholesky>
+
 #include <array>
 #include <string>
 #include <vector>
@@ -134,6 +136,19 @@
 #include "config/config.h"
 
 namespace kt::aiding {
+
+// The device flag bits the module reads (see "Device flags" above): bit 0, the whole epoch's NLOS flag, and bit
+// kUwbReaderFlagBase + i, reader (channel) i's own, for i < kUwbReaderFlagCount.
+inline constexpr std::uint32_t kUwbFlagNlos = 1u << 0;
+inline constexpr int kUwbReaderFlagBase = 8;
+inline constexpr int kUwbReaderFlagCount = 24;
+inline constexpr std::uint32_t kUwbReaderFlagMask = 0xFFFFFF00u;  // every per-reader bit
+// Whether channel c of a sample with these flags is flagged NLOS by its device.
+inline bool uwb_channel_flagged(std::uint32_t flags, int c) {
+  if ((flags & kUwbReaderFlagMask) != 0)
+    return c >= 0 && c < kUwbReaderFlagCount && (flags & (1u << (kUwbReaderFlagBase + c))) != 0;
+  return (flags & kUwbFlagNlos) != 0;
+}
 
 struct UwbReader {
   std::string name;
@@ -265,8 +280,9 @@ class UwbModule final : public Module {
   double nlos_prior(std::size_t k, double t_s, bool shadowed, bool window) const;
   // Reader k's mean normalised innovation over the window and its count; false when the window is off or short.
   bool window_mean(std::size_t k, double t_s, double& mean, int& n) const;
-  // The window test of the epoch's readers (relative to their median, `absolute` on its own; see "NLOS").
-  std::vector<bool> window_test(const std::vector<std::size_t>& readers, double t_s, std::size_t absolute) const;
+  // The window test of the epoch's readers (relative to their median, `absolute` on its own; see "NLOS"), into
+  // win_ (one entry per reader).
+  void window_test(const std::vector<std::size_t>& readers, double t_s, std::size_t absolute);
   void record_innovation(std::size_t k, double t_s, double e);
   UwbLeverArm lever_state(const eskf::State& st) const;
   // The mixture posterior of reader k's innovation, with the online estimates, the reader's state and the counters.
@@ -275,6 +291,33 @@ class UwbModule final : public Module {
   double weighting_extra_variance(double r, double S);
   void process_ranges(const Sample& sample, const std::vector<int>& valid, std::uint32_t flags, Context& ctx);
   void process_tdoa(const Sample& sample, const std::vector<int>& valid, std::uint32_t flags, Context& ctx);
+  // Per-epoch scratch (no state: never saved; sized by the first epochs, so an epoch allocates nothing while the
+  // number of readers stays within what was seen; the TDoA matrices are resized when the epoch's count changes).
+  struct RangeItem {
+    int c;
+    double prior, sigma;
+    bool shadowed, window;
+  };
+  struct TdoaItem {
+    std::size_t k;   // reader index (readers_.size(): the stream's reference)
+    Vec3 p_G;
+    double rho;      // d_k (m), 0 for the reference
+    double q;        // m^2, variance of the reader's own timing noise
+    double prior;
+    bool shadowed, window;
+  };
+  std::vector<int> valid_;
+  std::vector<Vec3> rp_;
+  std::vector<double> z_;
+  std::vector<RangeItem> range_items_;
+  std::vector<TdoaItem> tdoa_items_, diff_;
+  std::vector<std::size_t> ks_;
+  std::vector<char> win_, win_ok_;           // window_test: flagged, tested
+  std::vector<double> win_mean_, win_means_, e_all_;
+  std::vector<int> win_n_;
+  Eigen::VectorXd q_, beta_, rv_, y_;
+  Eigen::MatrixXd C_, G_, Gw_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
   UwbParams params_;
   std::string file_, prefix_;
   bool tdoa_ = false;

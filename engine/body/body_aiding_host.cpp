@@ -102,6 +102,7 @@ bool resolve_body_mount(const BodyLayout& layout, const aiding::MountSpec& spec,
     u_Y = origin[seg.slot()] + u_X - origin[a.segment.slot()];
   }
   out.segment = m.segment(seg).name;
+  out.segment_index = seg;
   out.sensor = sensor;
   out.l_S = a.q_BS.conjugate() * (u_Y - a.r_B);
   // q_GB(X) = q_GB(Y) for a rigid (or the nearer end of an interpolated) segment: q_GS q_BS(Y)^-1.
@@ -255,6 +256,28 @@ bool BodyAidingHost::gyro_bias(aiding::MountHandle mount, aiding::Block3& block,
   block = b.bg;
   value = filter_->filter().state().vec(b.bg);
   return true;
+}
+
+void BodyAidingHost::report_contact(aiding::MountHandle mount, const aiding::ContactReport& report) {
+  if (mount.index < 0 || static_cast<std::size_t>(mount.index) >= mounts_.size()) return;
+  const model::SegmentIndex seg = mounts_[static_cast<std::size_t>(mount.index)].segment_index;
+  if (!seg.valid() || !report.t.is_valid()) return;
+  ++contact_reports_;
+  auto it = std::find_if(evidence_.begin(), evidence_.end(), [&](const ContactEvidence& e) { return e.segment == seg; });
+  if (it == evidence_.end()) {
+    evidence_.push_back(ContactEvidence{});
+    it = evidence_.end() - 1;
+    it->segment = seg;
+  } else if (report.t < it->t) {
+    ++contact_out_of_order_;
+    return;
+  }
+  it->t = report.t;
+  it->state = report.in_stance  ? ForceState::kStance
+              : report.unloaded ? ForceState::kSwing
+                                : ForceState::kUndecided;
+  it->force_N = report.force_N;
+  it->cop_B = report.cop_B;
 }
 
 void BodyAidingHost::rotate_heading(double dpsi, double sigma, const Vector3d& pivot_G) {

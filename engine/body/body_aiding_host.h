@@ -32,6 +32,13 @@
 // uncertainty that is the whole body's), its cross-covariances dropped.
 // The body filter's gravity low-pass keeps its own (quasi-inertial) frame and is not rotated: its velocity low-pass
 // in G takes gravity_lp_tau_s to follow the turn.
+//
+// Contact evidence (report_contact; aiding::ContactReport, docs/contact_detection.md "Force evidence"): per segment
+// named by a reporting module's mount (an insole's foot) the latest report, as ContactEvidence (stance, swing or
+// undecided, the force, the CoP in that segment's frame B); the tracker hands contact_evidence() to the contact
+// detector every frame, which uses an entry while it is fresh. A report older than the one held (out of order) is
+// counted and ignored. The evidence is part of the tracker's checkpoints (a replay re-reports in order).
+#include "engine/body/contact_detector.h"
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -50,6 +57,7 @@ class BodyTracker;
 // A resolved mount point: the sensor that carries it and its lever arm in that sensor's frame.
 struct BodyMount {
   std::string segment;  // the segment named by the mount (for messages)
+  model::SegmentIndex segment_index;  // ... and its index in the model
   int sensor = -1;
   Eigen::Vector3d l_S = Eigen::Vector3d::Zero();                 // m, sensor frame
   Eigen::Quaterniond q_BS = Eigen::Quaterniond::Identity();      // of the mount's segment (X): q_GB(X) = q_GS q_BS^-1
@@ -97,6 +105,14 @@ class BodyAidingHost final : public aiding::Host {
   bool heading_known() const override { return heading_known_; }
   void rotate_heading(double dpsi_rad, double sigma_rad, const Eigen::Vector3d& pivot_G) override;
   bool gyro_bias(aiding::MountHandle mount, aiding::Block3& block, Eigen::Vector3d& value) const override;
+  // Holds the report as the evidence of the mount's segment (see the header comment); an invalid mount is ignored.
+  void report_contact(aiding::MountHandle mount, const aiding::ContactReport& report) override;
+
+  // The latest report per reporting segment, in the order the segments first reported.
+  const std::vector<ContactEvidence>& contact_evidence() const { return evidence_; }
+  void set_contact_evidence(const std::vector<ContactEvidence>& evidence) { evidence_ = evidence; }
+  std::uint64_t contact_reports() const { return contact_reports_; }
+  std::uint64_t contact_reports_out_of_order() const { return contact_out_of_order_; }
 
   // The validity time of the sample being applied lies back_s (>= 0) before the filter's time.
   void set_back_s(double back_s) { back_s_ = back_s; }
@@ -112,6 +128,8 @@ class BodyAidingHost final : public aiding::Host {
   double back_s_ = 0.0;
   bool heading_known_ = false;
   std::uint64_t heading_inits_ = 0;
+  std::vector<ContactEvidence> evidence_;
+  std::uint64_t contact_reports_ = 0, contact_out_of_order_ = 0;
 };
 
 // ---------------------------------------------------------------------------------------------------------------

@@ -355,6 +355,16 @@ ProcessResult process_recording(const std::string& path, const ProcessOptions& o
   for (const std::string& l : aiding_set.summary()) out.warnings.push_back("aiding: " + l);
   for (const std::string& w : tracker.warnings()) out.warnings.push_back(w);
   out.contacts = detector.summary();
+  {
+    const ContactSummary& c = out.contacts;
+    const std::int64_t fresh = c.force_stance_frames + c.force_swing_frames + c.force_undecided_frames;
+    if (fresh + c.force_stale_frames > 0) {  // an aiding module reported contacts (insoles)
+      out.warnings.push_back(fmt::format(
+          "contacts: force evidence decided {} stance and {} swing segment-frames ({} undecided, {} stale: the "
+          "kinematics decided)",
+          c.force_stance_frames, c.force_swing_frames, c.force_undecided_frames, c.force_stale_frames));
+    }
+  }
   for (const SensorReport& r : out.sensors) {
     if (r.dropped > 0) {
       out.warnings.push_back(fmt::format("{}: {} of {} frames without a sample (dropouts): propagated blind", r.name,

@@ -163,7 +163,8 @@ void BodyTracker::run_frame(Timestamp t, std::span<const FrameSample> samples, b
     if (any) filter_.refresh();
   }
   outputs_.update(filter_.sensors());
-  contact_frame_ = &detector_.update(t, outputs_.segments());
+  contact_frame_ = host_ ? &detector_.update(t, outputs_.segments(), host_->contact_evidence())
+                         : &detector_.update(t, outputs_.segments());
   constraints_.clear();
   for (std::size_t s = 0; s < contact_frame_->sites.size(); ++s) {
     const SiteContact& sc = contact_frame_->sites[s];
@@ -252,7 +253,7 @@ void BodyTracker::save_checkpoint(std::span<const FrameSample> samples) {
     c.detector = detector_;
     history_.push_back(std::move(c));
   } else {
-    history_.push_back(Checkpoint{t_, {}, filter_, outputs_, detector_, true, {}, {}, false});
+    history_.push_back(Checkpoint{t_, {}, filter_, outputs_, detector_, true, {}, {}, false, {}});
   }
   Checkpoint& c = history_.back();
   c.t = t_;
@@ -261,6 +262,7 @@ void BodyTracker::save_checkpoint(std::span<const FrameSample> samples) {
   c.constraints = constraints_;
   aiding_->save(c.memory);
   c.heading_known = host_->heading_known();
+  c.evidence = host_->contact_evidence();
 }
 
 void BodyTracker::restore(const Checkpoint& c) {
@@ -271,6 +273,7 @@ void BodyTracker::restore(const Checkpoint& c) {
   constraints_ = c.constraints;
   aiding_->restore(c.memory);
   host_->set_heading_known(c.heading_known);
+  host_->set_contact_evidence(c.evidence);
 }
 
 void BodyTracker::rewind_and_replay(Timestamp tau) {
@@ -295,6 +298,7 @@ void BodyTracker::rewind_and_replay(Timestamp tau) {
     c.constraints = constraints_;
     aiding_->save(c.memory);
     c.heading_known = host_->heading_known();
+    c.evidence = host_->contact_evidence();
   }
   t_prev_ = history_.size() >= 2 ? history_[history_.size() - 2].t : t_prev_;
 }

@@ -17,7 +17,9 @@
 // latency + replay_margin_s + one frame): the body filter (state, covariance, accumulators), the segment outputs, the
 // contact detector and its constraints, the modules' memory, and the frame's samples. A late sample restores the
 // last checkpoint before tau and re-runs the frames since, applying every logged sample at its own frame, so that the
-// state is the one the in-order sample would have given. Cost per frame: one copy of the filter (the (12 n + k)^2
+// state is the one the in-order sample would have given. A module's contact reports (an insole's stance,
+// aiding::Host::report_contact) reach the contact detector of the same frame through the host's contact evidence,
+// which the checkpoints carry too. Cost per frame: one copy of the filter (the (12 n + k)^2
 // covariance: 330 kB for 17 sensors, ~30 us); per late sample, latency x frame rate re-run frames (GNSS at 10 Hz with
 // 50 ms at 60 Hz: 3 frames per fix, +50 % of the tracker's time). Frames already read by the caller (outputs of
 // earlier frames) are not revised: each frame's output is the estimate with what had arrived by then.
@@ -137,6 +139,7 @@ class BodyTracker {
     std::vector<ContactConstraint> constraints;
     aiding::AidingSet::Memory memory;
     bool heading_known = false;
+    std::vector<ContactEvidence> evidence;  // the host's contact evidence after the frame
   };
   void run_frame(Timestamp t, std::span<const FrameSample> samples, bool replaying);
   void save_checkpoint(std::span<const FrameSample> samples);

@@ -83,7 +83,11 @@ const config::Schema<ContactDetectorParams>& contact_detector_schema() {
           .add("surface_height_m", &P::surface_height_m, "m", "height: z of the surface in G (required there)")
           .add("surface_tolerance_m", &P::surface_tolerance_m, "m",
                "height, point: distance from the surface or point with likelihood 1/2", kPositive)
-          .add("fixed", &P::fixed, "pelvis_fixed: the fixed segment (its origin) or landmark");
+          .add("fixed", &P::fixed, "pelvis_fixed: the fixed segment (its origin) or landmark")
+          .add("force_timeout_s", &P::force_timeout_s, "s",
+               "force evidence (insoles) older than this is stale: the kinematics decide", {0.0, 10.0})
+          .add("cop_radius_m", &P::cop_radius_m, "m",
+               "force stance: sites within this of the centre of pressure are in contact with the nearest", {0.0, 1.0});
   return s;
 }
 
@@ -272,6 +276,22 @@ ContactDetector::ContactDetector(const model::SkeletonModel& model, ContactDetec
     throw std::invalid_argument(
         fmt::format("contact detection: model '{}' has no contact site that takes part", model.name()));
   }
+  // The sites of every segment's subtree (the segments are in topological order: a parent before its children).
+  const std::size_t n_seg = static_cast<std::size_t>(model.segment_count());
+  subtree_begin_.assign(n_seg + 1, 0);
+  for (std::size_t k = 0; k < n_seg; ++k) {
+    subtree_begin_[k] = subtree_sites_.size();
+    for (std::size_t i = 0; i < sites_.size(); ++i) {
+      if (!sites_[i].takes_part || sites_[i].fixed) continue;
+      for (model::SegmentIndex s = sites_[i].segment; s.valid(); s = model.segments()[s.slot()].parent) {
+        if (s.slot() == k) {
+          subtree_sites_.push_back(static_cast<int>(i));
+          break;
+        }
+      }
+    }
+  }
+  subtree_begin_[n_seg] = subtree_sites_.size();
   frame_.sites.resize(sites_.size());
   summary_.contacts_started.assign(sites_.size(), 0);
   summary_.time_in_contact_s.assign(sites_.size(), 0.0);
@@ -292,6 +312,8 @@ void ContactDetector::reset() {
   frame_.in_contact = 0;
   frame_.floor_m.reset();
   summary_.frames = summary_.invalid_site_frames = summary_.time_errors = 0;
+  summary_.force_stance_frames = summary_.force_swing_frames = summary_.force_undecided_frames =
+      summary_.force_stale_frames = 0;
   std::fill(summary_.contacts_started.begin(), summary_.contacts_started.end(), 0);
   std::fill(summary_.time_in_contact_s.begin(), summary_.time_in_contact_s.end(), 0.0);
   summary_.phases.clear();
@@ -341,10 +363,58 @@ void ContactDetector::end_contact(std::size_t i, Timestamp t) {
   summary_.phases[open_phase_[i]].end = t;
 }
 
-const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::SegmentKinematics> segments) {
+void ContactDetector::apply_evidence(const ContactEvidence& e, std::span<const io::SegmentKinematics> segments) {
+  const std::size_t k = e.segment.slot();
+  const std::size_t begin = subtree_begin_[k], end = subtree_begin_[k + 1];
+  if (begin == end) return;  // no site takes part below this segment
+  if (e.state == ForceState::kSwing) {
+    for (std::size_t j = begin; j < end; ++j) {
+      SiteContact& c = frame_.sites[static_cast<std::size_t>(subtree_sites_[j])];
+      if (!c.valid) continue;
+      c.probability = 0.0;
+      c.force = ForceState::kSwing;
+    }
+    return;
+  }
+  // Stance: the site nearest the centre of pressure (in F's frame), and those within cop_radius_m of it; without a
+  // CoP (or without F's kinematics to place it), the lowest site.
+  const io::SegmentKinematics& f = segments[k];
+  const bool cop = e.cop_B.allFinite() && finite(f);
+  const Eigen::Quaterniond q_FG = cop ? f.q_GB.normalized().conjugate() : Eigen::Quaterniond::Identity();
+  int best = -1;
+  double best_d = kInf;
+  for (std::size_t j = begin; j < end; ++j) {
+    const SiteContact& c = frame_.sites[static_cast<std::size_t>(subtree_sites_[j])];
+    if (!c.valid) continue;
+    const double d = cop ? (q_FG * (c.p_G - f.p_G) - e.cop_B).norm() : c.p_G.z();
+    if (d < best_d) {
+      best_d = d;
+      best = subtree_sites_[j];
+    }
+  }
+  if (best < 0) return;  // no valid site: nothing to decide
+  for (std::size_t j = begin; j < end; ++j) {
+    SiteContact& c = frame_.sites[static_cast<std::size_t>(subtree_sites_[j])];
+    if (!c.valid) continue;
+    const bool near = subtree_sites_[j] == best ||
+                      (cop && (q_FG * (c.p_G - f.p_G) - e.cop_B).norm() <= config_.params.cop_radius_m);
+    if (!near) continue;
+    c.probability = 1.0;
+    c.force = ForceState::kStance;
+  }
+}
+
+const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::SegmentKinematics> segments,
+                                            std::span<const ContactEvidence> evidence) {
   if (segments.size() != static_cast<std::size_t>(model_->segment_count())) {
     throw std::invalid_argument(fmt::format("ContactDetector::update: {} segments given, model '{}' has {}",
                                             segments.size(), model_->name(), model_->segment_count()));
+  }
+  for (const ContactEvidence& e : evidence) {
+    if (!e.segment.valid() || e.segment.value >= model_->segment_count()) {
+      throw std::invalid_argument(fmt::format("ContactDetector::update: evidence for segment {} of model '{}' ({})",
+                                              e.segment.value, model_->name(), model_->segment_count()));
+    }
   }
   const ContactDetectorParams& p = config_.params;
   double dt = 0.0;
@@ -364,6 +434,7 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
     const ContactSite& site = sites_[i];
     SiteContact& c = frame_.sites[i];
     c.just_started = c.just_ended = false;
+    c.force = ForceState::kUndecided;
     const io::SegmentKinematics& s = segments[site.segment.slot()];
     c.valid = finite(s);
     if (!c.valid) {
@@ -425,6 +496,28 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
     c.probability = l_speed * l_rate * small(c.a_G.norm(), p.acc_scale_mps2) * l_surface;
   }
 
+  // Force evidence: fresh reports override the kinematic probability of their segment's sites.
+  for (const ContactEvidence& e : evidence) {
+    const bool fresh = e.t.is_valid() && e.t <= t && to_seconds(t - e.t) <= p.force_timeout_s;
+    if (!fresh) {
+      ++summary_.force_stale_frames;
+      continue;
+    }
+    switch (e.state) {
+      case ForceState::kStance:
+        ++summary_.force_stance_frames;
+        apply_evidence(e, segments);
+        break;
+      case ForceState::kSwing:
+        ++summary_.force_swing_frames;
+        apply_evidence(e, segments);
+        break;
+      case ForceState::kUndecided:
+        ++summary_.force_undecided_frames;
+        break;
+    }
+  }
+
   // Decisions (hysteresis, minimum duration, slip, drop-out).
   frame_.in_contact = 0;
   double z_sum = 0.0;
@@ -442,7 +535,9 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
                           : scenario_ == ContactScenario::kSliding ? 0.0  // sliding is what it does
                                                                    : d.head<2>().norm();
       if (scenario_ == ContactScenario::kSliding) c.p_contact_G.head<2>() = c.p_G.head<2>();
-      if (!c.valid || slip > p.max_slip_m || (c.probability < p.p_off && lasted)) end_contact(i, t);
+      // Force swing: the foot is unloaded, whatever the kinematics say (no minimum duration).
+      const bool unloaded = c.force == ForceState::kSwing;
+      if (!c.valid || unloaded || slip > p.max_slip_m || (c.probability < p.p_off && lasted)) end_contact(i, t);
     } else if (c.valid && c.probability >= p.p_on) {
       start_contact(i, t);
     }
@@ -479,6 +574,10 @@ std::string ContactSummary::brief(const std::vector<ContactSite>& sites) const {
     if (!sites[i].takes_part) continue;
     s += fmt::format("{}: {} contacts, {:.2f} s in contact\n", sites[i].name, contacts_started[i],
                      time_in_contact_s[i]);
+  }
+  if (force_stance_frames + force_swing_frames + force_undecided_frames + force_stale_frames > 0) {
+    s += fmt::format("force evidence (segment-frames): {} stance, {} swing, {} undecided, {} stale\n",
+                     force_stance_frames, force_swing_frames, force_undecided_frames, force_stale_frames);
   }
   return s;
 }

@@ -37,6 +37,15 @@
 // or at once when the site is more than max_slip from its contact point (horizontally for surfaces, in 3-D for
 // points) or its input is not finite (a sensor dropping out). Contact point, kept while in contact: flat_floor
 // (x, y at touch-down, the floor), height (x, y, surface_height), point (the configured point).
+// Force evidence (optional, ContactEvidence: a pressure insole through aiding::Host::report_contact,
+// BodyAidingHost): per reporting segment F (the insole's foot) the latest report, used while it is fresh
+// (0 <= t - t_report <= force_timeout_s). Its sites are the sites that take part on F and on F's descendants (human23:
+// the heel on the foot, the toe tip on the toe). A stance report sets P = 1 for the site nearest the centre of
+// pressure c_B (distance in F's frame, the site's position there from the current kinematics, r_F = R_GF^T (p - p_F))
+// and for every site within cop_radius_m of it, the others keep their kinematic P; without a finite CoP, the lowest
+// site. A swing report (the load below the insole's stance_off) sets P = 0 for all of F's sites and ends a contact
+// in progress at once. An undecided report (a load between the thresholds), a stale one or none: the kinematics
+// alone decide, as without evidence.
 // Bad input (NaN, inf, a zero quaternion) on a segment makes its sites invalid for that frame: probability 0, a
 // contact in progress ends, the frame is counted; never an exception. A time that does not increase is counted and
 // treated as dt = 0.
@@ -45,6 +54,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <span>
 #include <string>
@@ -80,6 +90,12 @@ struct ContactDetectorParams {
   double surface_height_m = 0.0;        // m, height scenario: z of the surface in G (required there)
   double surface_tolerance_m = 0.05;    // m, height and point scenarios: L = 1/2 this far from the surface/point
   std::string fixed = "Pelvis";         // pelvis_fixed: a segment (its origin) or a landmark of the model
+  // s, force evidence older than this is stale (the kinematics decide): a few insole periods (50-100 Hz), so a
+  // dropout or a stopped stream falls back within a tenth of a second.
+  double force_timeout_s = 0.1;
+  // m, force stance: the sites within this of the centre of pressure are in contact with the nearest one (0: the
+  // nearest only).
+  double cop_radius_m = 0.05;
 };
 const config::Schema<ContactDetectorParams>& contact_detector_schema();
 
@@ -116,6 +132,16 @@ struct ContactSite {
   bool fixed = false;                // pelvis_fixed: the fixed site
 };
 
+// Force evidence of one segment at its latest report (aiding::ContactReport, held by BodyAidingHost).
+enum class ForceState : std::uint8_t { kUndecided, kStance, kSwing };
+struct ContactEvidence {
+  model::SegmentIndex segment;           // the loaded (or unloaded) segment: the insole's foot
+  Timestamp t = Timestamp::invalid();    // time of validity of the report
+  ForceState state = ForceState::kUndecided;
+  double force_N = std::numeric_limits<double>::quiet_NaN();  // N, vertical load (NaN: not measured)
+  Eigen::Vector3d cop_B = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());  // m, CoP in B (NaN: none)
+};
+
 // One site at one frame.
 struct SiteContact {
   double probability = 0.0;  // P in [0, 1]
@@ -130,6 +156,7 @@ struct SiteContact {
   Eigen::Vector3d p_contact_G = Eigen::Vector3d::Zero();  // m, where the filter pins the site (in_contact only)
   double surface_height_m = 0.0;  // m, z of the surface at the contact (flat_floor: the floor estimate)
   Timestamp since = Timestamp::invalid();  // start of the current contact
+  ForceState force = ForceState::kUndecided;  // the fresh force evidence that decided P this frame, if any
 };
 
 struct ContactFrame {
@@ -153,6 +180,9 @@ struct ContactSummary {
   std::vector<std::int64_t> contacts_started;  // per site
   std::vector<double> time_in_contact_s;       // per site, s
   std::vector<ContactPhase> phases;            // closed and open, in start order
+  // Force evidence, per reporting segment and frame: fresh stance / swing / undecided reports, stale ones (older
+  // than force_timeout_s or ahead of the frame: the kinematics decided).
+  std::int64_t force_stance_frames = 0, force_swing_frames = 0, force_undecided_frames = 0, force_stale_frames = 0;
   std::string brief(const std::vector<ContactSite>& sites) const;  // one line per site that takes part
 };
 
@@ -163,9 +193,12 @@ class ContactDetector {
   // contact site that takes part (outside pelvis_fixed).
   ContactDetector(const model::SkeletonModel& model, ContactDetectorConfig config);
 
-  // One frame: every segment of the model in model order. std::invalid_argument when the count is wrong (a
-  // programming error); bad values are counted, never thrown. The reference stays valid until the next call.
-  const ContactFrame& update(Timestamp t, std::span<const io::SegmentKinematics> segments);
+  // One frame: every segment of the model in model order, and the force evidence (at most one entry per segment;
+  // empty: the kinematics alone). std::invalid_argument when the count is wrong or an evidence segment is not the
+  // model's (programming errors); bad values are counted, never thrown. The reference stays valid until the next
+  // call.
+  const ContactFrame& update(Timestamp t, std::span<const io::SegmentKinematics> segments,
+                             std::span<const ContactEvidence> evidence = {});
 
   const std::vector<ContactSite>& sites() const { return sites_; }
   int find_site(std::string_view name) const;  // -1 when absent
@@ -177,6 +210,8 @@ class ContactDetector {
   void reset();
 
  private:
+  // Applies one fresh evidence entry to the probabilities of its segment's sites (see the header comment).
+  void apply_evidence(const ContactEvidence& e, std::span<const io::SegmentKinematics> segments);
   void start_contact(std::size_t i, Timestamp t);
   void end_contact(std::size_t i, Timestamp t);
 
@@ -187,6 +222,10 @@ class ContactDetector {
   ContactFrame frame_;
   ContactSummary summary_;
   std::vector<std::size_t> open_phase_;  // per site: index into summary_.phases of the open phase
+  // Per segment: its sites that take part on it and on its descendants (force evidence), flattened: the sites of
+  // segment k are subtree_sites_[subtree_begin_[k] .. subtree_begin_[k + 1]).
+  std::vector<int> subtree_sites_;
+  std::vector<std::size_t> subtree_begin_;
   std::optional<double> floor_m_;
   std::optional<Eigen::Vector3d> fixed_point_G_;
   Timestamp last_t_ = Timestamp::invalid();

@@ -134,6 +134,87 @@ TEST(InsoleNav, ZeroVelocityInStanceHoldsTheVelocity) {
   EXPECT_GT(zupts, 1000u);
 }
 
+// A rigid-body host that records the module's contact reports (Host::report_contact, aiding/module.h).
+class ReportingHost final : public Host {
+ public:
+  ReportingHost() : filter_(make_state()) {}
+  std::string host_name() const override { return "reporting host"; }
+  MountHandle resolve_mount(const MountSpec& m, std::string&) override {
+    segments.push_back(m.segment);
+    return MountHandle{static_cast<int>(segments.size()) - 1};
+  }
+  PointState point(MountHandle) const override {
+    return nav::rigid_point(filter_.state(), b_, Vec3::Zero(), Eigen::Quaterniond::Identity(), Vec3::Zero());
+  }
+  Vec3 gravity_G() const override { return {0.0, 0.0, -9.81}; }
+  eskf::Filter& filter() override { return filter_; }
+  const eskf::Filter& filter() const override { return filter_; }
+  bool heading_known() const override { return true; }
+  void rotate_heading(double, double, const Vec3&) override {}
+  void report_contact(MountHandle mount, const ContactReport& r) override { reports.emplace_back(mount.index, r); }
+  std::vector<std::string> segments;
+  std::vector<std::pair<int, ContactReport>> reports;
+
+ private:
+  eskf::State make_state() {
+    eskf::State s;
+    b_.q = s.add_so3("q", Eigen::Quaterniond::Identity(), 0.01);
+    b_.p = s.add_vector<3>("p", Vec3::Zero(), 0.3);
+    b_.v = s.add_vector<3>("v", Vec3::Zero(), 0.5);
+    b_.bg = s.add_vector<3>("bg", Vec3::Zero(), 0.01);
+    b_.ba = s.add_vector<3>("ba", Vec3::Zero(), 0.1);
+    return s;
+  }
+  nav::NavBlocks b_;
+  eskf::Filter filter_;
+};
+
+// Every sample with a finite force is reported at its time of validity: in stance with the CoP (when plausible),
+// unloaded below stance_off, undecided between the thresholds while not in stance; a NaN force reports nothing.
+TEST(InsoleContact, ReportsStanceSwingAndUndecidedToTheHost) {
+  Registry reg = Registry::with_builtins();
+  AidingSet set(reg);
+  set.load(YAML::Load("- type: insoles\n  stream: insole_left\n  segment: LeftFoot\n  zero_velocity: false\n"
+                      "  time_offset_s: 0.01\n"),
+           "walk.yaml");
+  StreamDescription d;
+  d.name = "insole_left";
+  d.type = "insole";
+  d.channel_names = {"force", "cop_x", "cop_y", "cop_z"};
+  d.channel_units = {"N", "m", "m", "m"};
+  set.bind(0, d);
+  ReportingHost host;
+  set.setup(host);
+  // 75 kg x 9.81: stance_on 0.2 = 147 N, stance_off 0.08 = 58.9 N.
+  const double nan = std::nan("");
+  struct In {
+    double f, cop_x;
+  };
+  const std::vector<In> in = {{0.0, 0.0},    {100.0, 0.0},   {400.0, 0.05}, {400.0, nan},
+                              {400.0, 0.9},  {100.0, 0.1},   {30.0, 0.0},   {nan, 0.0}, {-5.0, 0.0}};
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    const std::vector<double> v = {in[k].f, in[k].cop_x, -0.07, 0.0};
+    set.process(0, Sample{set.validity(0, Timestamp::from_seconds(0.1 * static_cast<double>(k))), v, 0}, false);
+  }
+  ASSERT_EQ(host.reports.size(), 7u);  // the NaN and the negative force report nothing
+  const auto& r = host.reports;
+  EXPECT_EQ(host.segments[static_cast<std::size_t>(r[0].first)], "LeftFoot");  // the instance's own mount
+  EXPECT_EQ(r[0].second.t, Timestamp::from_seconds(0.01));                     // validity: stamp + time offset
+  EXPECT_TRUE(!r[0].second.in_stance && r[0].second.unloaded);                 // 0 N: swing
+  EXPECT_TRUE(!r[1].second.in_stance && !r[1].second.unloaded);                // 100 N rising: undecided
+  EXPECT_TRUE(r[2].second.in_stance);                                          // 400 N: stance with its CoP
+  EXPECT_EQ(r[2].second.force_N, 400.0);
+  EXPECT_EQ(r[2].second.cop_B, Vec3(0.05, -0.07, 0.0));
+  EXPECT_TRUE(r[3].second.in_stance && !r[3].second.cop_B.allFinite());        // no CoP: NaN
+  EXPECT_TRUE(r[4].second.in_stance && !r[4].second.cop_B.allFinite());        // 0.9 m from the ankle: no CoP
+  EXPECT_TRUE(r[5].second.in_stance);                                          // 100 N falling: still stance
+  EXPECT_TRUE(!r[6].second.in_stance && r[6].second.unloaded);                 // 30 N: swing
+  std::uint64_t reports = 0;
+  for (const Counter& c : set.report()[0].counters)
+    if (c.name == "contact_reports") reports = c.value;
+  EXPECT_EQ(reports, 7u);
+}
+
 TEST(InsoleYaml, HysteresisOrderAndUnits) {
   Registry reg = Registry::with_builtins();
   AidingSet set(reg);

@@ -219,6 +219,10 @@ struct UwbScenario {
   double bias_t0 = 0.0, bias_t1 = 0.0, bias_step = 0.0;
   // The horizontal RMSE is also reported over [window_t0, window_t1) s.
   double window_t0 = 0.0, window_t1 = 0.0;
+  // Ranges only: one stream per reader as the simulator and a recorder write them (type uwb_range, one `range`
+  // channel, bit 0 set on a range that got an NLOS excess), merged by merge_uwb_reader_streams into what the module
+  // binds (the device's per-reader NLOS flags then sit in bits 8 + i).
+  bool per_reader_streams = false;
 };
 
 struct UwbOutcome {
@@ -234,6 +238,19 @@ std::uint64_t counter(const std::vector<Counter>& cs, const std::string& n) {
     if (c.name == n) return c.value;
   ADD_FAILURE() << "no counter " << n;
   return 0;
+}
+
+// A per-reader range stream as the simulator and a recorder write them: reader "R<i + 1>" of tag `tag` at p_G,
+// one `range` channel (no samples yet).
+AidingStream reader_stream(int i, const Vec3& p_G, const std::string& tag) {
+  AidingStream r;
+  const std::string name = "R" + std::to_string(i + 1);
+  r.info.name = "uwb_" + tag + "_" + name;
+  r.info.type = "uwb_range";
+  r.info.channel_names = {"range"};
+  r.info.channel_units = {"m"};
+  r.info.device = {{"reader", name}, {"reader_p_G", {p_G.x(), p_G.y(), p_G.z()}}, {"tag", tag}};
+  return r;
 }
 
 // The analytic test motion (no magnetometer: heading unknown at alignment), 9 readers around its path at 10 Hz,
@@ -270,9 +287,11 @@ UwbOutcome run_uwb(const UwbScenario& sc, const std::string& module_yaml) {
   std::normal_distribution<double> n01(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   std::exponential_distribution<double> expo(1.0 / sc.nlos_mean);
+  std::vector<std::uint32_t> nlos_flags;  // per epoch, bit i: reader i's range got an NLOS excess
   for (std::size_t k = 0; k < truth.size(); k += 10) {
     const Vec3 tag = truth[k].p_G + truth[k].q_GS * r_S;
     s.t.push_back(truth[k].t);
+    nlos_flags.push_back(0);
     const double t_k = truth[k].t.seconds();
     const auto step = [&](std::size_t i) {
       return static_cast<int>(i) == sc.bias_reader && t_k >= sc.bias_t0 && t_k < sc.bias_t1 ? sc.bias_step : 0.0;
@@ -280,7 +299,10 @@ UwbOutcome run_uwb(const UwbScenario& sc, const std::string& module_yaml) {
     const double ref = (readers[0] - tag).norm() + step(0);
     for (std::size_t i = sc.tdoa ? 1 : 0; i < readers.size(); ++i) {
       double z = (readers[i] - tag).norm() + sc.sigma * n01(rng) + sc.bias + step(i);
-      if (u01(rng) < sc.nlos_probability) z += expo(rng);
+      if (u01(rng) < sc.nlos_probability) {
+        z += expo(rng);
+        nlos_flags.back() |= 1u << i;
+      }
       if (sc.shadow_probability > 0.0) {  // (drawn only then: the other scenarios keep their realisations)
         const bool behind = (readers[i] - tag).dot(truth[k].q_GS * sc.shadow_normal_S) < 0.0;
         const double u_shadow = u01(rng), b_shadow = std::exponential_distribution<double>(1.0 / sc.shadow_mean)(rng);
@@ -290,6 +312,23 @@ UwbOutcome run_uwb(const UwbScenario& sc, const std::string& module_yaml) {
       s.values.push_back(z);
     }
     s.flags.push_back(0);
+  }
+  if (sc.per_reader_streams && !sc.tdoa) {
+    std::vector<AidingStream> per;
+    for (std::size_t i = 0; i < readers.size(); ++i) {
+      AidingStream r = reader_stream(static_cast<int>(i), readers[i], "tag");
+      for (std::size_t k = 0; k < s.t.size(); ++k) {
+        r.t.push_back(s.t[k]);
+        r.values.push_back(s.values[k * readers.size() + i]);
+        r.flags.push_back((nlos_flags[k] >> i) & 1u);
+      }
+      per.push_back(std::move(r));
+    }
+    std::vector<AidingStream> merged = merge_uwb_reader_streams(per);
+    EXPECT_EQ(merged.size(), 1u);
+    EXPECT_EQ(merged[0].info.channel_names, s.info.channel_names);
+    EXPECT_EQ(merged[0].values, s.values);  // one schedule: the rows are the epochs
+    s = std::move(merged[0]);
   }
   Registry reg = Registry::with_builtins();
   AidingSet set(reg);
@@ -373,6 +412,72 @@ TEST(UwbNav, AsymmetricWeightingResistsNlosBiases) {
   EXPECT_LT(mixture.rmse_h, 0.10) << mixture.rmse_h;
   std::printf("uwb nlos 30%% x Exp(0.5 m): rmse_h mixture %.4f m, weighting %.4f m, unweighted %.4f m\n",
               mixture.rmse_h, robust.rmse_h, plain.rmse_h);
+}
+
+// The per-reader streams' NLOS flags survive the merge (issue 5): with `nlos_flag: reject` the flagged ranges are
+// skipped, exactly the ones that got an excess, and the fix is better than the mixture's without them.
+TEST(UwbNav, MergedPerReaderNlosFlagsReachTheModule) {
+  UwbScenario sc;
+  sc.nlos_probability = 0.3;
+  sc.nlos_mean = 0.5;
+  sc.per_reader_streams = true;
+  const UwbOutcome reject = run_uwb(sc, "  nlos_flag: reject\n");
+  const UwbOutcome inflate = run_uwb(sc, "  nlos_flag: inflate\n  nlos_sigma_m: 1.0\n");
+  const UwbOutcome ignore = run_uwb(sc, "");
+  const std::uint64_t flagged = counter(reject.counters, "flagged_nlos");
+  // ~30 % of ~3600 ranges (9 readers, 400 epochs) are NLOS: each is flagged, skipped with reject.
+  EXPECT_GT(flagged, 900u);
+  EXPECT_LT(flagged, 1300u);
+  EXPECT_EQ(counter(reject.counters, "flagged_skipped"), flagged);
+  EXPECT_EQ(counter(inflate.counters, "flagged_nlos"), flagged);
+  EXPECT_EQ(counter(inflate.counters, "flagged_skipped"), 0u);
+  EXPECT_EQ(counter(ignore.counters, "flagged_nlos"), flagged);  // counted, not acted on
+  EXPECT_EQ(counter(ignore.counters, "flagged_skipped"), 0u);
+  // With the biased ranges removed by their flags the fix is at the LOS noise (measured below); the mixture alone
+  // keeps part of the biases. The guard: at least as good as the mixture.
+  EXPECT_LT(reject.rmse_h, ignore.rmse_h) << reject.rmse_h << " vs " << ignore.rmse_h;
+  std::printf("uwb merged per-reader flags, nlos 30%% x Exp(0.5 m): rmse_h reject %.4f m, inflate %.4f m, "
+              "mixture without flags %.4f m; %llu flagged\n",
+              reject.rmse_h, inflate.rmse_h, ignore.rmse_h, static_cast<unsigned long long>(flagged));
+}
+
+// merge_streams carries a member's NLOS flag to bit 8 + (its merged column), keeps bit 0 clear, leaves the rows of
+// unflagged members at 0, and counts a flag whose column has no bit (>= 24).
+TEST(UwbMerge, PerReaderFlagsBecomeTheRowsReaderBits) {
+  const auto reader = [](int i, std::vector<double> t_s, std::vector<std::uint32_t> flags) {
+    AidingStream r = reader_stream(i, Vec3(1.0 * i, 0.0, 2.5), "back");
+    for (const double t : t_s) {
+      r.t.push_back(Timestamp::from_seconds(t));
+      r.values.push_back(5.0 + i);
+    }
+    r.flags = std::move(flags);
+    return r;
+  };
+  std::vector<AidingStream> in;
+  in.push_back(reader(0, {0.0, 0.1}, {1u, 0u}));               // NLOS (bit 0) at 0
+  in.push_back(reader(1, {0.0, 0.1, 0.2}, {0u, 1u << 8, 0u}));  // its own per-reader bit (8 + 0) at 0.1
+  in.push_back(reader(2, {0.1, 0.2}, {0u, 1u | (1u << 2)}));   // NLOS and occluded (bit 2: not a UWB flag) at 0.2
+  const std::vector<AidingStream> out = merge_uwb_reader_streams(in);
+  ASSERT_EQ(out.size(), 1u);
+  const AidingStream& m = out[0];
+  ASSERT_EQ(m.size(), 3u);
+  EXPECT_EQ(m.flags[0], 1u << 8);                // R1 (column 0)
+  EXPECT_EQ(m.flags[1], 1u << 9);                // R2 (column 1)
+  EXPECT_EQ(m.flags[2], 1u << 10);               // R3 (column 2); bit 0 and bit 2 not carried
+  EXPECT_FALSE(m.info.device.contains("nlos_flags_unmerged"));
+  for (std::size_t k = 0; k < m.size(); ++k) {
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(uwb_channel_flagged(m.flags[k], c), (m.flags[k] >> (8 + c)) & 1u) << k;
+  }
+  // 26 readers: the 25th and 26th (columns 24, 25) have no bit.
+  std::vector<AidingStream> many;
+  for (int i = 0; i < 26; ++i) many.push_back(reader(i, {0.0}, {i >= 23 ? 1u : 0u}));
+  const AidingStream big = merge_uwb_reader_streams(many)[0];
+  EXPECT_EQ(big.flags[0], 1u << 31);  // column 23
+  EXPECT_EQ(big.info.device.value("nlos_flags_unmerged", 0), 2);
+  // The generic merge (markers) keeps its rows at 0.
+  const std::vector<const AidingStream*> ptrs = {&in[0], &in[1]};
+  const AidingStream plain = merge_streams(ptrs, {{"a"}, {"b"}}, in[0].info);
+  for (const std::uint32_t f : plain.flags) EXPECT_EQ(f, 0u);
 }
 
 TEST(UwbNav, BodyShadowSkipsTheReadersBehindTheBody) {

@@ -7,6 +7,7 @@ kinetrack_test(body_processor_test SOURCES body_processor_test.cpp DEPS kinetrac
 kinetrack_test(hand_touch_test SOURCES hand_touch_test.cpp DEPS kinetrack_body)
 kinetrack_test(body_aiding_test SOURCES body_aiding_test.cpp DEPS kinetrack_body kinetrack_aiding)
 kinetrack_test(joint_rotation_test SOURCES joint_rotation_test.cpp DEPS kinetrack_body)
+kinetrack_test(contact_force_test SOURCES contact_force_test.cpp DEPS kinetrack_body kinetrack_aiding)
 kinetrack_test(body_filter_heading_test SOURCES body_filter_heading_test.cpp DEPS kinetrack_body kinetrack_aiding)
 # The aided scenarios' accuracy report (docs/aiding_scenarios.md, "Skier"): an evaluation program, not a test.
 add_executable(kinetrack_body_aiding_eval body_aiding_eval.cpp)

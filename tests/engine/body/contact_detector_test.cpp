@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -487,6 +488,180 @@ TEST(ContactDetector, NonFiniteInputEndsTheContactAndIsCounted) {
   EXPECT_TRUE(d.frame().sites[heel].in_contact);
   // A wrong segment count is a programming error.
   EXPECT_THROW(d.update(at(2.0), std::span<const io::SegmentKinematics>(pose.data(), 3)), std::invalid_argument);
+}
+
+// ---- force evidence (pressure insoles through BodyAidingHost::report_contact) ------------------------------------
+
+ContactEvidence evidence(const char* segment, double t_s, ForceState state, const Vector3d& cop_B) {
+  ContactEvidence e;
+  e.segment = *human23().find_segment(segment);
+  e.t = at(t_s);
+  e.state = state;
+  e.force_N = state == ForceState::kStance ? 600.0 : 0.0;
+  e.cop_B = cop_B;
+  return e;
+}
+
+// Where a site is in the frame of segment `seg` for a pose (what the detector measures the CoP distance in).
+Vector3d site_in(const std::vector<io::SegmentKinematics>& pose, const ContactDetector& d, const char* site,
+                 const char* seg) {
+  const ContactSite& s = d.sites()[static_cast<std::size_t>(d.find_site(site))];
+  const io::SegmentKinematics& k = pose[s.segment.slot()];
+  const io::SegmentKinematics& f = pose[human23().find_segment(seg)->slot()];
+  return f.q_GB.conjugate() * (k.p_G + k.q_GB * s.r_B - f.p_G);
+}
+
+// In free fall (|a| = g: L = 0.06 < p_on) the kinematics see no contact; a stance report of the right foot makes
+// the site nearest its centre of pressure a contact (P = 1), and only that one (the toe tip is 0.2 m from a CoP
+// at the heel, beyond cop_radius_m); when the CoP moves to the toe, the toe tip takes over and the heel, back on
+// its kinematics, ends after the minimum duration.
+TEST(ContactDetector, ForceStanceMakesTheSiteNearestTheCopAContact) {
+  ContactDetector d(human23(), {});
+  const auto pose = rigid_pose(Vector3d::Zero(), Vector3d(1.0, 0.0, 0.0), Vector3d(0.0, 0.0, -kGravity));
+  const std::size_t heel = static_cast<std::size_t>(d.find_site("RightHeel"));
+  const std::size_t toe = static_cast<std::size_t>(d.find_site("RightToeTip"));
+  const std::size_t left_heel = static_cast<std::size_t>(d.find_site("LeftHeel"));
+  for (int k = 0; k < 10; ++k) EXPECT_EQ(d.update(at(k / kRateHz), pose).in_contact, 0);
+  const Vector3d cop_heel = site_in(pose, d, "RightHeel", "RightFoot");
+  const Vector3d cop_toe = site_in(pose, d, "RightToeTip", "RightFoot");
+  ASSERT_GT((cop_toe - cop_heel).norm(), 0.15);  // human23: heel to toe tip ~0.25 m
+  for (int k = 10; k < 20; ++k) {
+    const double t = k / kRateHz;
+    const ContactEvidence e[] = {evidence("RightFoot", t, ForceState::kStance, cop_heel + Vector3d(0.01, 0, 0))};
+    const ContactFrame& f = d.update(at(t), pose, e);
+    EXPECT_TRUE(f.sites[heel].in_contact) << k;
+    EXPECT_EQ(f.sites[heel].probability, 1.0);
+    EXPECT_EQ(f.sites[heel].force, ForceState::kStance);
+    EXPECT_FALSE(f.sites[toe].in_contact) << k;
+    EXPECT_LT(f.sites[toe].probability, 0.1);  // its kinematic P (free fall)
+    EXPECT_EQ(f.sites[toe].force, ForceState::kUndecided);
+    EXPECT_FALSE(f.sites[left_heel].in_contact);  // the other foot: kinematics
+    EXPECT_EQ(f.in_contact, 1);
+  }
+  // The CoP at the ball of the foot: the toe tip (on the toe segment, a descendant of the foot) is nearest.
+  for (int k = 20; k < 50; ++k) {
+    const double t = k / kRateHz;
+    const ContactEvidence e[] = {evidence("RightFoot", t, ForceState::kStance, cop_toe - Vector3d(0.02, 0, 0))};
+    const ContactFrame& f = d.update(at(t), pose, e);
+    EXPECT_TRUE(f.sites[toe].in_contact) << k;
+    EXPECT_EQ(f.sites[toe].force, ForceState::kStance);
+    // The heel's contact (started at frame 10) lasts min_duration_s (0.1 s = 12 frames), then its P (0.06) ends it.
+    if (k >= 23) {
+      EXPECT_FALSE(f.sites[heel].in_contact) << k;
+    }
+  }
+  EXPECT_EQ(d.summary().force_stance_frames, 40);
+  // cop_radius_m: with 0.3 m both sites of the foot are within reach of a mid-foot CoP.
+  ContactDetectorConfig wide;
+  wide.params.cop_radius_m = 0.3;
+  ContactDetector w(human23(), wide);
+  const ContactEvidence e[] = {evidence("RightFoot", 0.0, ForceState::kStance, 0.5 * (cop_heel + cop_toe))};
+  const ContactFrame& f = w.update(at(0.0), pose, e);
+  EXPECT_TRUE(f.sites[heel].in_contact);
+  EXPECT_TRUE(f.sites[toe].in_contact);
+}
+
+// Standing, every foot site is in contact; a swing report of the right foot (its load below stance_off) ends the
+// right heel's and toe tip's contacts at once (no minimum duration) and keeps them off; the left foot stays.
+TEST(ContactDetector, ForceSwingForbidsTheFootsContacts) {
+  ContactDetector d(human23(), {});
+  const auto pose = rigid_pose(Vector3d::Zero());
+  const std::size_t heel = static_cast<std::size_t>(d.find_site("RightHeel"));
+  const std::size_t toe = static_cast<std::size_t>(d.find_site("RightToeTip"));
+  for (int k = 0; k < 30; ++k) d.update(at(k / kRateHz), pose);
+  ASSERT_EQ(d.frame().in_contact, 4);
+  for (int k = 30; k < 60; ++k) {
+    const double t = k / kRateHz;
+    const ContactEvidence e[] = {evidence("RightFoot", t - 0.004, ForceState::kSwing, Vector3d::Zero())};
+    const ContactFrame& f = d.update(at(t), pose, e);
+    EXPECT_FALSE(f.sites[heel].in_contact) << k;
+    EXPECT_FALSE(f.sites[toe].in_contact) << k;
+    EXPECT_EQ(f.sites[heel].probability, 0.0);
+    EXPECT_EQ(f.sites[toe].force, ForceState::kSwing);
+    if (k == 30) {
+      EXPECT_TRUE(f.sites[heel].just_ended && f.sites[toe].just_ended);
+    }
+    EXPECT_EQ(f.in_contact, 2);  // the left heel and toe tip
+  }
+  EXPECT_EQ(d.summary().force_swing_frames, 30);
+}
+
+// Evidence that is stale (older than force_timeout_s: a dropout, a stopped stream), ahead of the frame or
+// undecided (a load between the thresholds) leaves the kinematics to decide: the standing contacts stay, counted.
+TEST(ContactDetector, StaleOrUndecidedForceFallsBackToTheKinematics) {
+  ContactDetector d(human23(), {});
+  const auto pose = rigid_pose(Vector3d::Zero());
+  for (int k = 0; k < 30; ++k) d.update(at(k / kRateHz), pose);
+  ASSERT_EQ(d.frame().in_contact, 4);
+  const double t = 30 / kRateHz;
+  const ContactEvidence stale[] = {evidence("RightFoot", t - 0.15, ForceState::kSwing, Vector3d::Zero())};
+  EXPECT_EQ(d.update(at(t), pose, stale).in_contact, 4);
+  const double t2 = 31 / kRateHz;
+  const ContactEvidence ahead[] = {evidence("RightFoot", t2 + 0.01, ForceState::kSwing, Vector3d::Zero())};
+  EXPECT_EQ(d.update(at(t2), pose, ahead).in_contact, 4);
+  const double t3 = 32 / kRateHz;
+  const ContactEvidence undecided[] = {evidence("RightFoot", t3, ForceState::kUndecided, Vector3d::Zero())};
+  const ContactFrame& f = d.update(at(t3), pose, undecided);
+  EXPECT_EQ(f.in_contact, 4);
+  for (const SiteContact& c : f.sites) EXPECT_EQ(c.force, ForceState::kUndecided);
+  EXPECT_EQ(d.summary().force_stale_frames, 2);
+  EXPECT_EQ(d.summary().force_undecided_frames, 1);
+  EXPECT_EQ(d.summary().force_swing_frames, 0);
+  // A fresh swing report just inside the time-out still counts.
+  const double t4 = 33 / kRateHz;
+  const ContactEvidence fresh[] = {evidence("RightFoot", t4 - 0.099, ForceState::kSwing, Vector3d::Zero())};
+  EXPECT_EQ(d.update(at(t4), pose, fresh).in_contact, 2);
+  // Evidence for a segment the model lacks is a programming error.
+  ContactEvidence bad = fresh[0];
+  bad.segment = model::SegmentIndex(99);
+  EXPECT_THROW(d.update(at(1.0), pose, std::span<const ContactEvidence>(&bad, 1)), std::invalid_argument);
+}
+
+// A stance report without a centre of pressure (NaN): the lowest site of the foot is the contact.
+TEST(ContactDetector, ForceStanceWithoutCopTakesTheLowestSite) {
+  ContactDetector d(human23(), {});
+  auto pose = rigid_pose(Vector3d::Zero(), Vector3d::Zero(), Vector3d(0.0, 0.0, -kGravity));
+  // Heel up: the right foot and toe pitched 20 deg about the ankle's right axis (B's z; negative: toes down).
+  const std::size_t foot = human23().find_segment("RightFoot")->slot();
+  const std::size_t toe_seg = human23().find_segment("RightToe")->slot();
+  const Quaterniond pitch(Eigen::AngleAxisd(-20.0 * std::numbers::pi / 180.0, pose[foot].q_GB * Vector3d::UnitZ()));
+  pose[toe_seg].p_G = pose[foot].p_G + pitch * (pose[toe_seg].p_G - pose[foot].p_G);
+  pose[foot].q_GB = pitch * pose[foot].q_GB;
+  pose[toe_seg].q_GB = pitch * pose[toe_seg].q_GB;
+  const ContactEvidence e[] = {
+      evidence("RightFoot", 0.0, ForceState::kStance, Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()))};
+  const ContactFrame& f = d.update(at(0.0), pose, e);
+  const SiteContact& heel = f.sites[static_cast<std::size_t>(d.find_site("RightHeel"))];
+  const SiteContact& toe = f.sites[static_cast<std::size_t>(d.find_site("RightToeTip"))];
+  ASSERT_LT(toe.p_G.z(), heel.p_G.z() - 0.02);  // the pitch put the toe tip lowest
+  EXPECT_TRUE(toe.in_contact);
+  EXPECT_FALSE(heel.in_contact);
+}
+
+// Stale evidence changes nothing: over the whole walk, every probability and decision equals the run without
+// evidence bit for bit (what makes a recording without insoles process as before).
+TEST(ContactDetector, StaleEvidenceLeavesTheWalkBitIdentical) {
+  const sim::MotionTruth& truth = walk();
+  ContactDetector plain(truth.model(), {});
+  ContactDetector with(truth.model(), {});
+  std::vector<sim::SegmentState> states;
+  std::vector<io::SegmentKinematics> seg;
+  for (int k = 0; k / kRateHz <= truth.t_end_s(); ++k) {
+    const double t = k / kRateHz;
+    truth.evaluate(t, states);
+    to_kinematics(states, seg);
+    const ContactEvidence e[] = {evidence("RightFoot", t - 0.2, ForceState::kSwing, Vector3d::Zero()),
+                                 evidence("LeftFoot", t - 0.5, ForceState::kStance, Vector3d::Zero())};
+    const ContactFrame& a = plain.update(at(t), seg);
+    const ContactFrame& b = with.update(at(t), seg, e);
+    ASSERT_EQ(a.in_contact, b.in_contact) << k;
+    for (std::size_t i = 0; i < a.sites.size(); ++i) {
+      ASSERT_EQ(a.sites[i].probability, b.sites[i].probability) << k << " " << i;
+      ASSERT_EQ(a.sites[i].in_contact, b.sites[i].in_contact) << k << " " << i;
+      ASSERT_EQ(a.sites[i].p_contact_G, b.sites[i].p_contact_G) << k << " " << i;
+    }
+  }
+  EXPECT_GT(with.summary().force_stale_frames, 600);  // two per frame
 }
 
 TEST(ContactDetector, YamlKeysLoad) {
