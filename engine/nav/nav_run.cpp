@@ -73,6 +73,7 @@ struct TruthTrack {
   std::vector<Timestamp> t;
   std::vector<Eigen::Vector3d> p, v;
   std::vector<Eigen::Quaterniond> q;
+  std::vector<Eigen::Vector3d> w_S;  // the ideal rate, rad/s (sensor truth streams; empty where absent)
   bool empty() const { return t.empty(); }
   // Linear interpolation (slerp for q); false outside the track.
   bool at(Timestamp ts, Eigen::Vector3d* p_out, Eigen::Vector3d* v_out, Eigen::Quaterniond* q_out) const {
@@ -159,6 +160,128 @@ void stance_reference(const TruthTrack& truth, const std::vector<Timestamp>& sta
   m.stance_slide_h_m = S.back().head<2>().norm();
 }
 
+// StrideAnalysis (nav_run.h): the stance phases are the runs of the ZUPT decisions whose spacing stays below 2.5
+// times the median spacing (one sample period); the truth is taken at the nearest truth sample.
+StrideAnalysis stride_analysis(const TruthTrack& truth, const std::vector<Timestamp>& stance,
+                               const std::vector<NavSolution>& solutions) {
+  StrideAnalysis a;
+  const std::size_t n = truth.t.size();
+  if (n < 2 || stance.size() < 2 || solutions.empty()) return a;
+  std::vector<std::int64_t> gaps;
+  for (std::size_t i = 1; i < stance.size(); ++i) gaps.push_back((stance[i] - stance[i - 1]).count());
+  std::nth_element(gaps.begin(), gaps.begin() + static_cast<std::ptrdiff_t>(gaps.size() / 2), gaps.end());
+  const std::int64_t split = static_cast<std::int64_t>(2.5 * static_cast<double>(gaps[gaps.size() / 2]));
+  const auto nearest = [&](Timestamp t) {
+    const auto it = std::lower_bound(truth.t.begin(), truth.t.end(), t);
+    std::size_t k = static_cast<std::size_t>(it - truth.t.begin());
+    if (k == n) return n - 1;
+    if (k > 0 && (t - truth.t[k - 1]) < (truth.t[k] - t)) --k;
+    return k;
+  };
+  const auto solution_at = [&](Timestamp t, Eigen::Vector3d* p) {
+    auto it = std::upper_bound(solutions.begin(), solutions.end(), t,
+                               [](Timestamp x, const NavSolution& s) { return x < s.t; });
+    if (it == solutions.begin()) return false;
+    *p = std::prev(it)->p_G;
+    return true;
+  };
+  struct Phase {
+    Timestamp start, end;
+  };
+  std::vector<Phase> phases;
+  for (std::size_t i = 0; i < stance.size(); ++i) {
+    if (stance[i] < truth.t.front() || stance[i] > truth.t.back()) continue;
+    if (phases.empty() || (stance[i] - phases.back().end).count() > split)
+      phases.push_back({stance[i], stance[i]});
+    else
+      phases.back().end = stance[i];
+  }
+  a.phases = phases.size();
+  // The roll-over fit over every stance sample (truth samples inside a phase).
+  const bool with_w = truth.w_S.size() == n && truth.q.size() == n;
+  const auto roll_dir = [&](std::size_t k) -> Eigen::Vector2d {  // (w_G x e_z)_h
+    const Eigen::Vector3d w_G = truth.q[k] * truth.w_S[k];
+    return Eigen::Vector2d(w_G.y(), -w_G.x());
+  };
+  std::vector<std::pair<std::size_t, std::size_t>> ranges;  // truth index ranges [a, b] of the phases
+  for (const Phase& p : phases) ranges.emplace_back(nearest(p.start), nearest(p.end));
+  double h = kNaN;
+  if (with_w) {
+    double num = 0.0, den = 0.0;
+    for (const auto& [k0, k1] : ranges)
+      for (std::size_t k = k0; k < k1; ++k) {
+        const Eigen::Vector2d v1 = roll_dir(k);
+        num += truth.v[k].head<2>().dot(v1);
+        den += v1.squaredNorm();
+      }
+    if (den > 0.0) h = num / den;
+    double res = 0.0, tot = 0.0;
+    for (const auto& [k0, k1] : ranges)
+      for (std::size_t k = k0; k < k1; ++k) {
+        res += (truth.v[k].head<2>() - h * roll_dir(k)).squaredNorm();
+        tot += truth.v[k].head<2>().squaredNorm();
+      }
+    a.roll_height_m = h;
+    a.roll_explained = tot > 0.0 ? 1.0 - res / tot : kNaN;
+    a.roll_along_sum_m = a.slide_along_sum_m = 0.0;
+  }
+  std::vector<double> disp;
+  double dur = 0.0, se_along = 0.0, se_cross = 0.0;
+  // A stride ends at the first phase end at least kMinStrideM from the previous stride's end; the phases (and the
+  // gaps between them) in between are its stance and swing parts (a stance can be split in several detected phases).
+  Eigen::Vector2d D_acc = Eigen::Vector2d::Zero(), R_acc = Eigen::Vector2d::Zero(), W_acc = Eigen::Vector2d::Zero();
+  std::size_t anchor = 0;
+  for (std::size_t j = 0; j < phases.size(); ++j) {
+    const auto [k0, k1] = ranges[j];
+    const Eigen::Vector2d D = (truth.p[k1] - truth.p[k0]).head<2>();
+    disp.push_back(D.norm());
+    dur += to_seconds(phases[j].end - phases[j].start);
+    if (j == 0) continue;
+    const std::size_t kq = ranges[j - 1].second;  // the previous phase's end: the gap before this phase is swing
+    D_acc += D;
+    W_acc += truth.v[kq].head<2>() * to_seconds(truth.t[k0] - truth.t[kq]);
+    if (with_w && std::isfinite(h))
+      for (std::size_t k = k0; k < k1; ++k) R_acc += h * roll_dir(k) * to_seconds(truth.t[k + 1] - truth.t[k]);
+    const std::size_t kp = ranges[anchor].second;
+    const Eigen::Vector2d dT = (truth.p[k1] - truth.p[kp]).head<2>();
+    if (dT.norm() < StrideAnalysis::kMinStrideM) continue;
+    Eigen::Vector3d e0, e1;
+    const bool have = solution_at(truth.t[kp], &e0) && solution_at(truth.t[k1], &e1);
+    if (have) {
+      const Eigen::Vector2d u = dT.normalized(), c(-u.y(), u.x());
+      const Eigen::Vector2d E = (e1 - e0).head<2>() - dT;
+      ++a.strides;
+      a.stride_length_m += dT.norm();
+      a.stance_along_sum_m += D_acc.dot(u);
+      a.stance_cross_sum_m += D_acc.dot(c);
+      a.swing_offset_along_sum_m += W_acc.dot(u);
+      a.nav_along_sum_m += E.dot(u);
+      se_along += E.dot(u) * E.dot(u);
+      se_cross += E.dot(c) * E.dot(c);
+      if (with_w && std::isfinite(h)) {
+        a.roll_along_sum_m += R_acc.dot(u);
+        a.slide_along_sum_m += (D_acc - R_acc).dot(u);
+      }
+    }
+    anchor = j;
+    D_acc.setZero(), R_acc.setZero(), W_acc.setZero();
+  }
+  if (!phases.empty()) a.stance_duration_mean_s = dur / static_cast<double>(phases.size());
+  if (!disp.empty()) {
+    double sum = 0.0;
+    for (double d : disp) sum += d;
+    a.stance_disp_mean_m = sum / static_cast<double>(disp.size());
+    std::sort(disp.begin(), disp.end());
+    a.stance_disp_p95_m = disp[std::min(disp.size() - 1, static_cast<std::size_t>(0.95 * static_cast<double>(disp.size())))];
+    a.stance_disp_max_m = disp.back();
+  }
+  if (a.strides > 0) {
+    a.nav_along_rms_m = std::sqrt(se_along / static_cast<double>(a.strides));
+    a.nav_cross_rms_m = std::sqrt(se_cross / static_cast<double>(a.strides));
+  }
+  return a;
+}
+
 TruthTrack read_truth_track(const std::string& path, const std::string& stream, bool with_q) {
   io::RecordingReader r(path);
   const io::StreamInfo* info = r.header().find_stream(stream);
@@ -174,6 +297,9 @@ TruthTrack read_truth_track(const std::string& path, const std::string& stream, 
   };
   const int px = ch("p_G_x"), vx = ch("v_G_x");
   const int qw = with_q ? ch("q_GS_w") : -1;
+  int wx = -1;
+  for (std::size_t i = 0; i < info->channel_names.size(); ++i)
+    if (info->channel_names[i] == "w_S_x" && i + 2 < info->channel_names.size()) wx = static_cast<int>(i);
   TruthTrack tr;
   r.for_each_sample(info->id, [&](const io::SampleRecord& s) {
     if (!tr.t.empty() && s.t <= tr.t.back()) return;
@@ -184,6 +310,7 @@ TruthTrack read_truth_track(const std::string& path, const std::string& stream, 
     };
     tr.p.push_back(v3(px));
     tr.v.push_back(v3(vx));
+    if (wx >= 0) tr.w_S.push_back(v3(wx));
     if (with_q)
       tr.q.push_back(Eigen::Quaterniond(s.values[static_cast<std::size_t>(qw)], s.values[static_cast<std::size_t>(qw + 1)],
                                         s.values[static_cast<std::size_t>(qw + 2)], s.values[static_cast<std::size_t>(qw + 3)]));
@@ -204,6 +331,22 @@ struct Event {
 };
 
 }  // namespace
+
+StrideAnalysis analyse_strides(const std::vector<Timestamp>& t, const std::vector<Eigen::Vector3d>& p_G,
+                               const std::vector<Eigen::Vector3d>& v_G, const std::vector<Eigen::Quaterniond>& q_GS,
+                               const std::vector<Eigen::Vector3d>& w_S, const std::vector<Timestamp>& stance,
+                               const std::vector<NavSolution>& solutions) {
+  if (p_G.size() != t.size() || v_G.size() != t.size() || q_GS.size() != t.size() ||
+      (!w_S.empty() && w_S.size() != t.size()))
+    throw std::invalid_argument("analyse_strides: the truth's t, p_G, v_G, q_GS (and w_S) differ in length");
+  TruthTrack tr;
+  tr.t = t;
+  tr.p = p_G;
+  tr.v = v_G;
+  tr.q = q_GS;
+  tr.w_S = w_S;
+  return stride_analysis(tr, stance, solutions);
+}
 
 Window parse_window(const std::string& text) {
   const auto parts = split(text, ':');
@@ -620,7 +763,22 @@ NavRunResult run_navigation(const NavRunOptions& o) {
       if (truth.t[k].seconds() > m.t_motion_s && truth.t[k].seconds() <= m.final_t_s)
         m.distance_m += (truth.p[k] - truth.p[k - 1]).head<2>().norm();
   }
-  if (o.zupt && !stance_times.empty()) stance_reference(truth, stance_times, result.solutions, m);
+  if (o.zupt && !stance_times.empty()) {
+    stance_reference(truth, stance_times, result.solutions, m);
+    m.strides = stride_analysis(truth, stance_times, result.solutions);
+    const StrideAnalysis& a = *m.strides;
+    const double L = a.stride_length_m > 0.0 ? 100.0 / a.stride_length_m : kNaN;
+    log(fmt::format("strides: {} stance phases ({:.2f} s mean), {} strides over {:.1f} m; truth IMU point during "
+                    "stance: |D| mean {:.1f} cm, p95 {:.1f} cm, max {:.1f} cm, along-track {:+.2f} % of the strides, "
+                    "cross {:+.2f} %; roll-over fit h {:.3f} m explains {:.0f} % of the stance velocity: roll "
+                    "{:+.2f} %, slide {:+.2f} %; stance-end velocity carried through the swing {:+.2f} %; navigator stride error along {:+.2f} % (RMS {:.1f} cm), cross RMS "
+                    "{:.1f} cm",
+                    a.phases, a.stance_duration_mean_s, a.strides, a.stride_length_m, 100.0 * a.stance_disp_mean_m,
+                    100.0 * a.stance_disp_p95_m, 100.0 * a.stance_disp_max_m, a.stance_along_sum_m * L,
+                    a.stance_cross_sum_m * L, a.roll_height_m, 100.0 * a.roll_explained, a.roll_along_sum_m * L,
+                    a.slide_along_sum_m * L, a.swing_offset_along_sum_m * L, a.nav_along_sum_m * L, 100.0 * a.nav_along_rms_m,
+                    100.0 * a.nav_cross_rms_m));
+  }
   const auto error_at = [&](double t_s, Eigen::Vector3d* e) {
     // The latest solution at or before t_s.
     const Timestamp at = Timestamp::from_seconds(t_s);

@@ -13,6 +13,7 @@
 //   zupt:    ZuptParams (engine/zupt/zero_velocity.h), used with NavRunOptions::zupt.
 //   scenario: read by `kinetrack evaluate nav` (how to simulate the input: docs/navigation.md), ignored here.
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -66,6 +67,51 @@ struct GlitchReport {
   double err_before_h = 0.0;   // m, horizontal error just before the glitch
 };
 
+// The stance phases (runs of consecutive ZUPT decisions) and the strides between them, scored on the truth of the
+// IMU point (p_G, v_G, q_GS, ideal w_S). A stride ends at the first phase end at least kMinStrideM (true, horizontal)
+// from the previous stride's end (steps in place, shuffles and the calibration have no direction; a stance detected
+// as several phases belongs to one stride); u_k is the unit horizontal direction of its true displacement. Per stance
+// phase j of stride k (summed over the stride's phases):
+//   D_j           = p_true(end_j) - p_true(start_j)                 the IMU point's own displacement during stance:
+//                                                                    what a ZUPT at the IMU point asserts is zero
+//   roll model    v_roll = (w_G x h e_z)_h,  w_G = R_GS w_S         a foot rolling (heel strike, heel-to-toe, toe-off)
+//                                                                    about a contact point h below the IMU moves the
+//                                                                    IMU horizontally by h x (pitch rate), whatever
+//                                                                    the contact's fore-aft position
+//   h_fit         = sum(v_h . v1) / sum(|v1|^2), v1 = (w_G x e_z)_h over every stance sample: the effective height
+//   R_j           = integral of v_roll(h_fit) over phase j          the roll-over part of D_j
+//   L_j           = D_j - R_j                                       the rest: the contact point's own slide (skate)
+// and per stride the navigator's error E_k = dp_est - dp_true (horizontal), split into along-track E_k . u_k and
+// cross-track E_k . (e_z x u_k). Sums are over the counted strides; percentages are of their summed length.
+struct StrideAnalysis {
+  static constexpr double kMinStrideM = 0.3;
+  std::size_t phases = 0, strides = 0;
+  double stride_length_m = 0.0;      // summed |dp_true| of the counted strides
+  double stance_duration_mean_s = 0.0;
+  double stance_disp_mean_m = 0.0, stance_disp_p95_m = 0.0, stance_disp_max_m = 0.0;  // |D_j|
+  double stance_along_sum_m = 0.0;   // sum of D_j . u_k: the truth's forward motion during stance
+  double stance_cross_sum_m = 0.0;   // sum of D_j . (e_z x u_k)
+  // The roll-over decomposition (NaN without the truth's w_S):
+  double roll_height_m = std::numeric_limits<double>::quiet_NaN();      // h_fit (m)
+  double roll_explained = std::numeric_limits<double>::quiet_NaN();     // 1 - sum|v_h - v_roll|^2 / sum|v_h|^2
+  double roll_along_sum_m = std::numeric_limits<double>::quiet_NaN();   // sum of R_j . u_k
+  double slide_along_sum_m = std::numeric_limits<double>::quiet_NaN();  // sum of L_j . u_k
+  // sum of (v_true(end of the stance before the swing) . u_k) (swing duration): the swing displacement a ZUPT INS
+  // cannot see when the foot leaves its stance still moving (it starts the swing at v = 0)
+  double swing_offset_along_sum_m = 0.0;
+  double nav_along_sum_m = 0.0;      // sum of E_k . u_k: the navigator's stride-length error (signed, m)
+  double nav_along_rms_m = 0.0;      // RMS of E_k . u_k
+  double nav_cross_rms_m = 0.0;      // RMS of E_k . (e_z x u_k)
+};
+
+// The stride analysis on a truth track of the IMU point (t ascending; p_G, v_G, q_GS, w_S per sample: w_S may be
+// empty, then the roll-over fields stay NaN), the ZUPT stance decision times and the navigator's solutions
+// (ascending). What `navigate --zupt --truth` logs as "strides:".
+StrideAnalysis analyse_strides(const std::vector<Timestamp>& t, const std::vector<Eigen::Vector3d>& p_G,
+                               const std::vector<Eigen::Vector3d>& v_G, const std::vector<Eigen::Quaterniond>& q_GS,
+                               const std::vector<Eigen::Vector3d>& w_S, const std::vector<Timestamp>& stance,
+                               const std::vector<NavSolution>& solutions);
+
 struct NavMetrics {
   bool has_truth = false;
   double t_motion_s = 0.0;             // first truth speed above motion_speed_mps
@@ -96,7 +142,11 @@ struct NavMetrics {
   double distance_ref_m = 0.0;          // m, horizontal distance of p_ref from the start of motion
   double final_err_ref_h = 0.0;         // m, horizontal error against p_ref at final_t_s
   double rmse_ref_h = 0.0;              // m, horizontal RMSE against p_ref over the RMSE window
+  // Foot-mounted, per stance phase and per stride (StrideAnalysis below; docs/navigation.md, "Where the stride
+  // error comes from").
+  std::optional<StrideAnalysis> strides;
 };
+
 
 struct NavRunResult {
   std::size_t rows = 0;

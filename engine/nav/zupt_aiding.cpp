@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <numbers>
+#include <optional>
 #include <type_traits>
 
 #include "engine/core/chi2.h"
@@ -136,7 +137,19 @@ void ZuptModule::process(const aiding::Sample& sample, aiding::Context& ctx) {
   d.statistic = value(sample, ratio_);
   d.threshold = 1.0;
   const aiding::PointState pt = ctx.point();
-  const auto z = zupt::zupt_measurement(d, pt.v_G, params_);
+  d.w_mean_S = w_ >= 0 ? Eigen::Vector3d(value(sample, w_), value(sample, w_ + 1), value(sample, w_ + 2))
+                       : Eigen::Vector3d::Constant(kNaN);
+  std::optional<zupt::ZeroMeasurement> z;
+  if (params_.pivot_height_m > 0.0 && d.w_mean_S.allFinite()) {
+    // The contact-point ZUPT: the rate in G from the filter's attitude and gyro bias.
+    aiding::Block3 bb;
+    Eigen::Vector3d bias = Eigen::Vector3d::Zero();
+    ctx.host().gyro_bias(ctx.mount(), bb, bias);
+    const Eigen::Quaterniond q_GS = q_.valid() ? ctx.filter().state().quat(q_) : pt.q_GB;
+    z = zupt::contact_zupt_measurement(d, pt.v_G, q_GS * (d.w_mean_S - bias), params_);
+  } else {
+    z = zupt::zupt_measurement(d, pt.v_G, params_);
+  }
   if (!z) return;
   ++mem_.stance;
   eskf::Measurement<3> m;
@@ -147,7 +160,6 @@ void ZuptModule::process(const aiding::Sample& sample, aiding::Context& ctx) {
   aiding::Block3 b;
   Eigen::Vector3d bias;
   if (zaru_ch_.id.index >= 0 && ctx.host().gyro_bias(ctx.mount(), b, bias)) {
-    d.w_mean_S = Eigen::Vector3d(value(sample, w_), value(sample, w_ + 1), value(sample, w_ + 2));
     const auto r = zupt::zaru_measurement(d, bias, params_);
     if (r) {
       if (params_.zaru_max_rate_radps > 0.0 && r->residual.norm() > params_.zaru_max_rate_radps) {

@@ -25,7 +25,10 @@
 //
 // Models (each on its own channel of the instance, "zupt.<name>"):
 //   velocity   ZUPT (engine/zupt/zupt_measurements.h): r = 0 - v_G(mount), H = J_v (host), R = sigma_v(ratio)^2 I,
-//              mounted at the IMU point (the foot sensor's velocity is what is zero in stance).
+//              mounted at the IMU point (the foot sensor's velocity is what is zero in stance). With
+//              zupt.pivot_height_m = h > 0, the contact-point ZUPT instead: r = w_G x (h e_z) - v_G(mount),
+//              R = sigma_v^2 I + pivot_spread^2 [w_G]x diag(1,1,0) [w_G]x^T, w_G = R_GS (w_mean_S - b_g) with the
+//              filter's attitude (nav.q_GS, else the mount's) and gyro bias.
 //   rate       ZARU (zupt.zaru, off by default): r = w_mean_S - b_g, H = I on the host's gyro-bias block.
 //   still_bias the still detector's block: r = still_mean_S - b_g, H = I on the gyro-bias block,
 //              R = (still_rate_sigma^2 + still_sigma^2) I; skipped when |r| > still_max_rate_radps or chi^2 (3 dof)

@@ -98,6 +98,12 @@ const config::Schema<ZuptParams>& zupt_schema() {
                "ZARU noise per axis of a perfectly still window (T = 0)", {1e-7, 10.0})
           .add("rate_sigma_slope_radps", &P::rate_sigma_slope_radps, "rad/s",
                "ZARU noise growth: sigma^2 = sigma0^2 + slope^2 * T / threshold", {0.0, 10.0})
+          .add("pivot_height_m", &P::pivot_height_m, "m",
+               "contact-point ZUPT: height of the IMU above the foot's contact point (0: the IMU point is still)",
+               {0.0, 0.5})
+          .add("pivot_spread_m", &P::pivot_spread_m, "m",
+               "contact-point ZUPT: std of the unknown horizontal offset of the contact point (heel or ball)",
+               {0.0, 1.0})
           .add("zaru", &P::zaru, "apply the zero-angular-rate update (gyro bias) in stance")
           .add("zaru_max_rate_radps", &P::zaru_max_rate_radps, "rad/s",
                "ZARU only where |window mean rate - bias| is below this (0: always)", {0.0, 10.0})

@@ -76,6 +76,15 @@ struct ZuptParams {
   double velocity_sigma_slope_mps = 0.085; // m/s, ... grows to sqrt(sigma0^2 + slope^2) at the threshold (0.0844)
   double rate_sigma_radps = 0.055;         // rad/s, ZARU sigma per axis at rho = 0 (fit on the walk: 0.056)
   double rate_sigma_slope_radps = 0.9;     // rad/s, ... grows to sqrt(sigma0^2 + slope^2) at the threshold (0.89)
+  // The contact-point ZUPT (zupt_measurements.h): in stance it is the foot's contact with the floor that is still,
+  // and the foot rolls about it (heel strike, heel-to-toe, toe-off), so the IMU point moves with w x r. The IMU is
+  // taken pivot_height_m above its contact point, with an unknown fore-aft offset of std pivot_spread_m (heel or
+  // ball). 0: the IMU point itself is still (the classic ZUPT). Default: an instep-mounted sensor (the MVN foot site;
+  // human23 puts it 0.7 ankle heights = 0.048 m above the sole of a 1.75 m body); a sensor in the heel of the shoe
+  // (OpenShoe) sits ~0.02-0.03 m above the floor. Spread: the heel lies ~0.15 m behind an instep IMU, the ball
+  // ~0.05 m ahead of it.
+  double pivot_height_m = 0.05;
+  double pivot_spread_m = 0.1;
   // Apply the ZARU (a filter with a gyro-bias state) in stance. Off by default: a foot that is still in position
   // still turns (heel strike, roll-off, a pivot on the planted foot, the turn of a mocap foot carried along a path),
   // and that rate is not bias; ZARU on every stance sample pulled the z bias by 0.005-0.01 rad/s and turned the

@@ -7,7 +7,9 @@
 #   kinetrack navigate --recording rec.ktr --imu-stream imu_RightFoot --zupt \
 #       --config examples/scenarios/foot_walk_500m.yaml --truth rec_truth.ktr     # the same navigation by hand
 #
-# docs/navigation.md ("Foot-mounted evaluation") gives the figures and explains the two errors the report prints.
+# docs/navigation.md ("Foot-mounted evaluation") gives the figures and explains the two errors the report prints;
+# "Where the stride error comes from" shows why the final error of this nearly closed path cancels a stride-length
+# error, and that the simulated feet skate (the along-track stride error of the "strides:" log line is the figure).
 scenario:
   motion: data/mocap/cmu_02_01_walk.bvh
   path: sim/paths/foot_500m.yaml
@@ -24,3 +26,4 @@ zupt:
   mag_heading: true                    # stance magnetometer heading (norm/dip/stability checks, chi^2 gate)
   still_bias: true                     # gyro bias from stances longer than still_min_s that are truly still
   hdr: false                           # heuristic drift reduction: for a magnetically hostile site (steel floor)
+  pivot_height_m: 0.05                 # contact-point ZUPT: the instep IMU's height above the sole (0: classic ZUPT)

@@ -15,6 +15,20 @@
 //   q_GS = Rz(psi) Ry(-pitch) q_mount,   w_G = psi' e_z - pitch' Rz(psi) e_y,   w_S = R_GS^T w_G
 //   f_S = R_GS^T (a_G - g_G),  g_G = (0, 0, -g)
 // The turns: dpsi_k = turn_per_stride for strides inside a turn block (every turn_every strides, turn_strides long).
+//
+// Roll-over (heel_roll_rad, toe_roll_rad > 0): a real stance is not still at the IMU point. The foot lands toe up
+// (pitch theta_h) and rolls about its HEEL to foot flat over the first roll_fraction of the stance, stays flat, and
+// rolls about its BALL to heel up (pitch -theta_t) over the last roll_fraction: with f(theta; r) = Ry(-theta) r and
+// r the IMU relative to the pivot in the heading frame (x forward, z up; heel_to_imu, ball_to_imu),
+//   p = C + Rz(psi) f(theta; r_C),   C = p_flat - Rz(psi) r_C (the heel or the ball, still),
+//   theta = theta_h (1 - S5(u / a)) early, -theta_t S5((u - 1 + a) / a) late (u over the stance, a = roll_fraction),
+// so the IMU point moves with w x r although the foot's contact does not slide (the first stance, after the static
+// stand, has no heel roll; the last no toe roll). The swing then starts at the toe-off
+// pose and ends at the heel-strike pose: p(u) adds (1 - S5) Rz(psi_k) o_0 + S5 Rz(psi_k+1) o_1 with
+// o_0 = f(-theta_t; r_ball) - r_ball, o_1 = f(theta_h; r_heel) - r_heel, and pitch(u) adds -theta_t +
+// (theta_h + theta_t) S5(u); all C2 at the junctions (S5's derivatives vanish there). p_flat and the strides are
+// those of the still gait. (Rolls with stance_yaw_rate != 0: the roll offsets follow the pivot's yaw only
+// approximately; the tests do not combine them.)
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -44,6 +58,13 @@ struct FootGait {
   // A pivot on the planted foot in every stance: yaw rate stance_yaw_rate B(u) (rad/s, u over the stance; mean
   // 16/35 of it): the foot stays in place but turns, which a ZARU must not take for gyro bias.
   double stance_yaw_rate = 0.0;
+  // Roll-over in stance (above). Geometry of an instep IMU on human23 (a 1.75 m body: foot 0.26 m, the sensor site
+  // 0.35 foot lengths ahead of the ankle and 0.7 ankle heights = 0.048 m above the sole; heel 0.22, ball 0.51 foot
+  // lengths from the ankle).
+  double heel_roll_rad = 0.0, toe_roll_rad = 0.0;  // theta_h, theta_t
+  double roll_fraction = 0.3;                      // a
+  Eigen::Vector3d heel_to_imu = Eigen::Vector3d(0.148, 0.0, 0.048);   // m, heading frame
+  Eigen::Vector3d ball_to_imu = Eigen::Vector3d(-0.043, 0.0, 0.048);  // m, heading frame
   double g = 9.81;
   double gyr_noise = 0.0, acc_noise = 0.0;  // per-sample std
   Eigen::Vector3d gyr_bias = Eigen::Vector3d::Zero(), acc_bias = Eigen::Vector3d::Zero();
@@ -94,6 +115,33 @@ struct FootGait {
       psi += turn;
     }
     int pivots_done = k;  // stances whose pivot is complete
+    const bool rolls = heel_roll_rad != 0.0 || toe_roll_rad != 0.0;
+    Eigen::Vector3d p_roll = Eigen::Vector3d::Zero(), v_roll = Eigen::Vector3d::Zero(), a_roll = Eigen::Vector3d::Zero();
+    if (rolls && tl >= 0.0 && (tl <= stance_s || k == strides)) {  // stance k (or the last one): heel, flat, ball
+      const double u = std::min(tl / stance_s, 1.0), a = roll_fraction, is = 1.0 / (a * stance_s);
+      double s, ds, dds;
+      double th = 0.0, dth = 0.0, ddth = 0.0;
+      const Eigen::Vector3d* r = nullptr;
+      if (u < a && k > 0) {  // (the first stance starts from the static stand, flat)
+        s5(u / a, s, ds, dds);
+        th = heel_roll_rad * (1.0 - s), dth = -heel_roll_rad * ds * is, ddth = -heel_roll_rad * dds * is * is;
+        r = &heel_to_imu;
+      } else if (u > 1.0 - a && k < strides) {
+        s5((u - 1.0 + a) / a, s, ds, dds);
+        th = -toe_roll_rad * s, dth = -toe_roll_rad * ds * is, ddth = -toe_roll_rad * dds * is * is;
+        r = &ball_to_imu;
+      }
+      if (r != nullptr) {
+        const Eigen::Matrix3d Rz = Eigen::AngleAxisd(psi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        Eigen::Vector3d f0, f1, f2;
+        roll_offset(th, *r, f0, f1, f2);
+        p_roll = Rz * (f0 - *r);
+        v_roll = Rz * f1 * dth;
+        a_roll = Rz * (f2 * dth * dth + f1 * ddth);
+        pitch = th;
+        dpitch = dth;
+      }
+    }
     if (tl > stance_s && k < strides) {  // swing of stride k
       const double u = (tl - stance_s) / swing_s;
       double s, ds, dds, b, db, ddb;
@@ -111,6 +159,21 @@ struct FootGait {
       // pitch = A B(u) (1 - 2u): heel up after toe-off, toe up before heel strike, fastest in mid-swing
       pitch = pitch_rad * b * (1.0 - 2.0 * u);
       dpitch = pitch_rad * (db * (1.0 - 2.0 * u) - 2.0 * b) * is;
+      if (rolls) {  // from the toe-off pose to the next heel strike
+        const double psi_k = psi - turn * s, psi_k1 = psi_k + turn;
+        const Eigen::Matrix3d R0 = Eigen::AngleAxisd(psi_k, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        const Eigen::Matrix3d R1 = Eigen::AngleAxisd(psi_k1, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        Eigen::Vector3d f0, f1, f2;
+        roll_offset(-toe_roll_rad, ball_to_imu, f0, f1, f2);
+        const Eigen::Vector3d o0 = R0 * (f0 - ball_to_imu);
+        roll_offset(heel_roll_rad, heel_to_imu, f0, f1, f2);
+        const Eigen::Vector3d o1 = R1 * (f0 - heel_to_imu);
+        p += (1.0 - s) * o0 + s * o1;
+        st.v += ds * is * (o1 - o0);
+        st.a += dds * is * is * (o1 - o0);
+        pitch += -toe_roll_rad + (heel_roll_rad + toe_roll_rad) * s;
+        dpitch += (heel_roll_rad + toe_roll_rad) * ds * is;
+      }
       pivots_done = k + 1;
     } else if (tl >= 0.0 && stance_yaw_rate != 0.0) {  // stance k (or the last one): the pivot
       const double u = std::min(tl / stance_s, 1.0);
@@ -124,8 +187,19 @@ struct FootGait {
     const Eigen::Quaterniond qp(Eigen::AngleAxisd(-pitch, Eigen::Vector3d::UnitY()));
     st.q = (qz * qp * q_mount).normalized();
     st.w_G = dpsi * Eigen::Vector3d::UnitZ() - dpitch * (qz * Eigen::Vector3d::UnitY());
-    st.p = p;
+    st.p = p + p_roll;
+    st.v += v_roll;
+    st.a += a_roll;
     return st;
+  }
+  // f(theta; r) = Ry(-theta) r in the heading frame (x forward, z up; theta > 0 toe up) and its first two
+  // derivatives in theta.
+  static void roll_offset(double th, const Eigen::Vector3d& r, Eigen::Vector3d& f, Eigen::Vector3d& df,
+                          Eigen::Vector3d& ddf) {
+    const double c = std::cos(th), sn = std::sin(th);
+    f = Eigen::Vector3d(r.x() * c - r.z() * sn, r.y(), r.x() * sn + r.z() * c);
+    df = Eigen::Vector3d(-r.x() * sn - r.z() * c, 0.0, r.x() * c - r.z() * sn);
+    ddf = Eigen::Vector3d(-f.x(), 0.0, -f.z());
   }
   // Yaw turned by a stance pivot up to u (fraction of the stance): stance_yaw_rate stance_s int_0^u B.
   double pivot_until(double u) const {

@@ -7,6 +7,7 @@
 
 #include "aiding/registry.h"
 #include "engine/math/so3.h"
+#include "engine/nav/nav_run.h"
 #include "engine/nav/navigator.h"
 #include "engine/nav/zupt_aiding.h"
 #include "tests/engine/nav/foot_gait.h"
@@ -70,13 +71,9 @@ test::FootGait noisy_gait() {
   return g;
 }
 
-TEST(FootNav, GaitTruthIsConsistentWithItsImu) {
-  // The generator's own check: strapdown of the noiseless IMU from the true initial state reproduces the truth.
-  test::FootGait g;
-  g.strides = 6;
-  g.turn_per_stride = 0.4;
-  g.stance_yaw_rate = 0.5;
-  g.rate_hz = 1200.0;  // the integration error of this check (O(dt^2)) then sits far below the bound
+// Strapdown of the noiseless IMU from the true initial state: the largest position and attitude errors against the
+// generator's truth.
+std::pair<double, double> strapdown_errors(const test::FootGait& g, std::vector<test::MotionTruth>* truth_out) {
   std::vector<ImuSample> imu;
   std::vector<test::MotionTruth> truth;
   g.generate(imu, truth);
@@ -95,12 +92,139 @@ TEST(FootNav, GaitTruthIsConsistentWithItsImu) {
     max_err = std::max(max_err, (p - truth[k + 1].p_G).norm());
     max_att = std::max(max_att, q.angularDistance(truth[k + 1].q_GS));
   }
+  if (truth_out) *truth_out = truth;
+  return {max_err, max_att};
+}
+
+TEST(FootNav, GaitTruthIsConsistentWithItsImu) {
+  // The generator's own check: strapdown of the noiseless IMU from the true initial state reproduces the truth.
+  test::FootGait g;
+  g.strides = 6;
+  g.turn_per_stride = 0.4;
+  g.stance_yaw_rate = 0.5;
+  g.rate_hz = 1200.0;  // the integration error of this check (O(dt^2)) then sits far below the bound
+  std::vector<test::MotionTruth> truth;
+  const auto [max_err, max_att] = strapdown_errors(g, &truth);
   // Trapezoidal integration at 120 Hz of a swing with jerk ~ L 720 / T^3 ~ 6000 m/s^3: a few mm over 6 strides,
   // attitude well under 0.1 deg. A sign or frame error in w_S or f_S gives metres and degrees.
   EXPECT_LT(max_err, 0.02);
   EXPECT_LT(max_att, 0.1 * kDeg);
   EXPECT_NEAR((truth.back().p_G - truth.front().p_G).head<2>().norm(), 0.0, 100.0);
   EXPECT_GT(truth.back().p_G.head<2>().norm(), 6.0);
+}
+
+// A rolling stance (heel strike about the heel, toe-off about the ball; foot_gait.h): a real stance's IMU point moves
+// (w x r), and that motion must be in the IMU as well as in the truth.
+test::FootGait rolling(test::FootGait g) {
+  g.heel_roll_rad = 0.35;  // 20 deg toe up at heel strike
+  g.toe_roll_rad = 0.6;    // 34 deg heel up at toe-off (gait-lab values: Perry, "Gait analysis", 1992)
+  // The swing's pitch then runs from heel up to toe up (3.2 rad/s in mid-swing); the still gait's extra pitch
+  // bump would cancel that rate in mid-swing and make a false stance at constant velocity.
+  g.pitch_rad = 0.0;
+  return g;
+}
+
+TEST(FootNav, RollingGaitTruthIsConsistentWithItsImu) {
+  test::FootGait g = rolling(test::FootGait{});
+  g.strides = 6;
+  g.turn_per_stride = 0.4;
+  g.rate_hz = 1200.0;
+  std::vector<test::MotionTruth> truth;
+  const auto [max_err, max_att] = strapdown_errors(g, &truth);
+  EXPECT_LT(max_err, 0.02);  // as above: a wrong roll derivative (velocity or acceleration) gives decimetres
+  EXPECT_LT(max_att, 0.1 * kDeg);
+  // The IMU point moves in stance: toe-off about the ball carries it forward by about h theta_t = 0.029 m and up.
+  const auto at = [&](double t) { return truth[static_cast<std::size_t>(std::lround(t * g.rate_hz))].p_G; };
+  const double t1 = g.t_static + g.period();  // start of stance 1
+  const Eigen::Vector3d d = at(t1 + 0.5 * g.stance_s) - at(t1 - 1e-3);
+  // Heel roll (IMU 0.148 m ahead of the heel, 0.048 m up; 0.35 rad): 0.0255 m forward, 0.048 m down to foot flat.
+  EXPECT_NEAR(d.head<2>().norm(), 0.0255, 1e-3);
+  EXPECT_NEAR(d.z(), -0.0479, 1e-3);
+  // Toe-off roll (IMU 0.043 m behind the ball, 0.048 m up; 0.6 rad): 0.0346 m forward and 0.0159 m up.
+  const Eigen::Vector3d e = at(t1 + g.stance_s) - at(t1 + 0.5 * g.stance_s);
+  EXPECT_NEAR(e.head<2>().norm(), 0.0346, 1e-3);
+  EXPECT_NEAR(e.z(), 0.0159, 1e-3);
+}
+
+// The stride analysis of the evaluation (nav_run.h, StrideAnalysis) on truths whose answer is known: the rolling
+// gait, and the same gait on a "moving walkway" (every truth point moved by a constant 0.05 m/s forward, the IMU
+// unchanged: a constant velocity is invisible to it), which is what a skating truth looks like to a ZUPT INS.
+TEST(FootNav, StrideAnalysisSeesTheMovingWalkwayThatTheNavigatorCannot) {
+  test::FootGait g = rolling(test::FootGait{});
+  g.strides = 30;
+  g.turn_per_stride = 0.0;
+  std::vector<ImuSample> imu;
+  std::vector<test::MotionTruth> truth;
+  g.generate(imu, truth);
+  const FootRun r = run_foot(imu, zupt::ZuptParams{});
+  std::vector<Timestamp> t, stance;
+  std::vector<Eigen::Vector3d> p, v, w_S;
+  std::vector<Eigen::Quaterniond> q;
+  const auto fill = [&](const Eigen::Vector3d& walkway_G) {
+    t.clear(), p.clear(), v.clear(), w_S.clear(), q.clear();
+    for (const test::MotionTruth& m : truth) {
+      const double ts = m.t.seconds();
+      t.push_back(m.t);
+      p.push_back(m.p_G + walkway_G * ts);
+      v.push_back(m.v_G + walkway_G);
+      q.push_back(m.q_GS);
+      w_S.push_back(m.q_GS.conjugate() * g.at(ts).w_G);
+    }
+  };
+  const aiding::AidingStream zs = zupt_stream(imu, zupt::ZuptParams{}, nullptr, nullptr);
+  stance = zs.t;
+  fill(Eigen::Vector3d::Zero());
+  const StrideAnalysis a = analyse_strides(t, p, v, q, w_S, stance, r.sol);
+  ASSERT_GE(a.strides, 28u);
+  EXPECT_NEAR(a.stride_length_m / a.strides, g.stride_m, 0.05);
+  // The detected stance holds the flat foot and the slow ends of the swing (the rolls themselves are fast: 4 and
+  // 7 rad/s peak, never detected), so the IMU point moves little during it, and the navigator is close.
+  EXPECT_LT(std::abs(a.stance_along_sum_m) / a.stride_length_m, 0.01);
+  EXPECT_LT(std::abs(a.nav_along_sum_m) / a.stride_length_m, 0.005);
+  // On a walkway moving forward at 0.05 m/s the IMU point moves more in stance and the swing starts at the
+  // walkway's speed; the navigator (same IMU: a constant velocity is invisible to it) falls short by all of it.
+  // (The roll fit is not asserted here: this gait's pitch rate has one sign in stance, so a forward slide correlates
+  // with it and inflates h; on the simulator's truth the fit came out ~0, so no slide hid in it there.)
+  const Eigen::Vector3d walkway = 0.05 * Eigen::Vector3d(std::cos(g.psi0), std::sin(g.psi0), 0.0);
+  fill(walkway);
+  const StrideAnalysis b = analyse_strides(t, p, v, q, w_S, stance, r.sol);
+  ASSERT_EQ(b.strides, a.strides);
+  // Detected stance ~0.42 s and swing ~0.68 s per stride here: half the nominal phase lengths is a safe floor.
+  EXPECT_GT(b.stance_along_sum_m - a.stance_along_sum_m, 0.5 * 0.05 * g.stance_s * a.strides);
+  EXPECT_GT(b.swing_offset_along_sum_m - a.swing_offset_along_sum_m, 0.5 * 0.05 * g.swing_s * a.strides);
+  EXPECT_LT(b.nav_along_sum_m, a.nav_along_sum_m - 0.5 * 0.05 * g.period() * a.strides);  // the INS cannot see it
+}
+
+// The signed along-track error of a straight walk: (distance estimated - distance true) / distance true, from the
+// first sample.
+double along_track_error(const FootRun& r, const std::vector<test::MotionTruth>& truth) {
+  const test::MotionTruth& tr = truth_at(truth, r.sol.back().t);
+  const Eigen::Vector2d d_true = (tr.p_G - truth.front().p_G).head<2>();
+  const Eigen::Vector2d d_est = (r.sol.back().p_G - r.sol.front().p_G).head<2>();
+  return d_est.dot(d_true.normalized()) / d_true.norm() - 1.0;
+}
+
+TEST(FootNav, ContactPointZuptRemovesTheRollOverStrideBias) {
+  // A straight walk of 50 strides (70 m) on the rolling stance with MTx-like noise and biases. The classic ZUPT holds
+  // the IMU point still while the foot rolls inside the detected stance, so every stride comes out short; the
+  // contact-point ZUPT (zupt.pivot_height_m = the IMU's height above the sole, 0.048 m here) predicts the roll-over.
+  test::FootGait g = rolling(noisy_gait());
+  g.turn_per_stride = 0.0;
+  std::vector<ImuSample> imu;
+  std::vector<test::MotionTruth> truth;
+  g.generate(imu, truth);
+  zupt::ZuptParams classic;
+  classic.pivot_height_m = 0.0;
+  zupt::ZuptParams contact;
+  contact.pivot_height_m = 0.048;
+  const FootRun a = run_foot(imu, classic), b = run_foot(imu, contact);
+  const double ea = along_track_error(a, truth), eb = along_track_error(b, truth);
+  // Measured (seeds 1-4 and noiseless): classic -0.31 to -0.34 %, contact point -0.07 to -0.11 %. The classic
+  // ZUPT's shortfall is the roll-over inside the detected stance (h times the pitch swept there); the bounds sit
+  // between the two with margin on both sides, so either model's regression fails the test.
+  EXPECT_LT(ea, -0.0025) << "classic " << ea;
+  EXPECT_LT(std::abs(eb), 0.6 * std::abs(ea)) << "contact " << eb << " classic " << ea;
+  EXPECT_LT(std::abs(eb), 0.002) << "contact " << eb;
 }
 
 TEST(FootNav, ZuptNavigationOnAStillStanceGaitDriftsLittle) {
@@ -114,7 +238,7 @@ TEST(FootNav, ZuptNavigationOnAStillStanceGaitDriftsLittle) {
   const test::MotionTruth& tr = truth_at(truth, last.t);
   const double err = (last.p_G - tr.p_G).head<2>().norm();
   const double dist = g.distance();
-  // Measured: 0.14 m after 70 m (0.20 %), heading 0.8 deg at the end, ZUPT NIS 0.03 (the default sigma of 0.045 m/s
+  // Measured: 0.14 m after 70 m (0.20 %; 0.126 m with the default contact-point ZUPT), heading 0.8 deg at the end, ZUPT NIS 0.03 (the default sigma of 0.045 m/s
   // is fitted to the mocap foot, far looser than this still stance). The bound, the 0.5 % target, stays clear
   // of it; a false stance in mid-swing (a foot without pitch rate there) or a ZARU pulled by stance rotation gives
   // 1-3 %.

@@ -445,6 +445,14 @@ TEST(ZuptConfig, BadValuesNameTheKey) {
   e = load_error("zupt:\n  adaptive_gamma_min: 1e6\n  adaptive_gamma_max: 2e5\n");
   EXPECT_EQ(e.line(), 3);
   EXPECT_EQ(e.key(), "zupt.adaptive_gamma_max");
+  // The contact-point ZUPT's geometry: a negative height or an IMU half a metre above its contact is a typo.
+  e = load_error("zupt:\n  detector: shoe\n  pivot_height_m: -0.05\n");
+  EXPECT_EQ(e.line(), 3);
+  EXPECT_EQ(e.key(), "zupt.pivot_height_m");
+  e = load_error("zupt:\n  pivot_spread_m: 2\n");
+  EXPECT_EQ(e.key(), "zupt.pivot_spread_m");
+  e = load_error("zupt:\n  pivot_hieght_m: 0.05\n");
+  EXPECT_NE(e.message().find("did you mean 'pivot_height_m'"), std::string::npos) << e.what();
 }
 
 TEST(ZuptConfig, DumpLoadsBackUnchanged) {
