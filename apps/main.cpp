@@ -160,7 +160,7 @@ int main(int argc, char** argv) {
   c_proc->add_option("--config", proc.config_path, "YAML with sections body, calibration, contacts")
       ->check(CLI::ExistingFile);
   c_proc->add_option("--model", proc.model_path, "model YAML (default: the recording's, scaled to its body)");
-  c_proc->add_option("--covariance", proc.covariance, "per_sensor (fast) or dense (reference)")
+  c_proc->add_option("--covariance", proc.covariance, "dense (default) or per_sensor (fast, block-diagonal)")
       ->check(CLI::IsMember({"per_sensor", "dense"}));
   c_proc->add_option("--declination", proc.declination_deg,
                      "deg, magnetic declination east of true north: outputs with X at true north (0: magnetic north)")

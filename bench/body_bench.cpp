@@ -139,9 +139,23 @@ const Workload& workload(const std::string& preset) {
   return it->second;
 }
 
-kt::body::TrackerOptions tracker_options() {
+// The covariance modes compared in one run (docs/performance.md): "" the default; "per_sensor"; "dense" with its
+// defaults (local magnetometer updates, thresholded resets); "dense_full" the dense reference of before (every
+// update over the whole covariance, every orientation reset); a suffix "@HZ" sets the correction rate.
+kt::body::TrackerOptions tracker_options(const std::string& mode = "") {
   kt::body::TrackerOptions o;
   o.declination_deg = 3.0;
+  std::string name = mode;
+  if (const auto at = name.find('@'); at != std::string::npos) {
+    o.filter.correction_rate_hz = std::stod(name.substr(at + 1));
+    name = name.substr(0, at);
+  }
+  if (name == "per_sensor" || name == "dense") o.filter.covariance = name;
+  if (name == "dense_full") {
+    o.filter.covariance = "dense";
+    o.filter.dense_local_updates = false;
+    o.filter.dense_reset_min_angle = 0.0;
+  }
   return o;
 }
 
@@ -156,9 +170,9 @@ void set_counters(benchmark::State& state, const Workload& w, double frames) {
 }
 
 // One pass of BodyTracker::step over the walk per iteration.
-void BM_BodyTracker(benchmark::State& state, const std::string& preset) {
+void BM_BodyTracker(benchmark::State& state, const std::string& preset, const std::string& mode = "") {
   const Workload& w = workload(preset);
-  const kt::body::TrackerOptions options = tracker_options();
+  const kt::body::TrackerOptions options = tracker_options(mode);
   double frames = 0.0;
   for (auto _ : state) {
     state.PauseTiming();
@@ -228,6 +242,19 @@ BENCHMARK_CAPTURE(BM_BodyTracker, upper_body_11, std::string("upper_body"))->Uni
 BENCHMARK_CAPTURE(BM_BodyTracker, lower_body_7, std::string("lower_body"))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_BodyTracker, mixed_sparse_6, std::string("mixed_sparse"))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_BodyStages, full_body_17, std::string("full_body_mtx"))->Unit(benchmark::kMillisecond);
+// The covariance modes on the full suit, in the same run (the speed ratios of docs/performance.md): the default
+// (dense, 30 Hz), per_sensor at 30 and at 60 Hz (the old default), dense at 60 Hz, and the old dense reference
+// (every update full, every orientation reset) at 60 Hz.
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_per_sensor, std::string("full_body_mtx"), std::string("per_sensor"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_per_sensor_60hz, std::string("full_body_mtx"),
+                  std::string("per_sensor@60"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_dense_60hz, std::string("full_body_mtx"), std::string("dense@60"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_dense_full_60hz, std::string("full_body_mtx"),
+                  std::string("dense_full@60"))
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

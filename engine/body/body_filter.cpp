@@ -51,8 +51,14 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
                "chi^2 gate of the range-of-motion limit (0: no gate)", {0.0, 0.999999})
           .add("gimbal_guard_deg", &P::gimbal_guard_deg, "deg",
                "skip a joint whose middle Euler angle is within this of +-90 deg", {0.1, 45.0})
-          .add("covariance", &P::covariance, "per_sensor: block-diagonal by sensor (fast); dense: full (reference)",
-               {"per_sensor", "dense"})
+          .add("covariance", &P::covariance,
+               "dense: every cross-covariance (sees errors common to the body); per_sensor: block-diagonal (fast)",
+               {"dense", "per_sensor"})
+          .add("dense_local_updates", &P::dense_local_updates,
+               "dense: the magnetometer heading updates downdate their own sensor's rows and columns only")
+          .add("dense_reset_min_angle", &P::dense_reset_min_angle, "rad",
+               "dense: SO(3) reset of the unmeasured orientations only beyond this correction (0: always)",
+               {0.0, 0.1})
           .add("init_orientation_sigma", &P::init_orientation_sigma, "rad", "initial orientation uncertainty",
                {1e-6, 3.2})
           .add("init_position_sigma", &P::init_position_sigma, "m", "initial position uncertainty", {1e-6, 100.0})
@@ -63,6 +69,8 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
                {1e-4, 10.0})
           .add("contact_position_sigma", &P::contact_position_sigma, "m", "horizontal pin at the touch-down point",
                {1e-4, 10.0})
+          .add("contact_gate_probability", &P::contact_gate_probability, "1",
+               "chi^2 gate of the contact updates (0: no gate)", {0.0, 0.999999})
           .add("contact_height_sigma", &P::contact_height_sigma, "m", "height of the contact surface", {1e-4, 10.0})
           .add("gravity_lp_tau_s", &P::gravity_lp_tau_s, "s", "low-pass of the accelerometer for inclination",
                {0.01, 100.0})
@@ -237,13 +245,16 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
     const int common_width = (common_ ? 6 : 0) + (heading_ ? 3 : 0);
     if (common_width > 0) groups.push_back({12 * n, common_width});
     filter_.set_covariance_groups(std::move(groups));
+  } else {
+    filter_.set_reset_min_angle(params_.dense_reset_min_angle);
   }
   ch_link_ = filter_.add_channel("joint_link", 3, 0.0);
   ch_link_v_ = filter_.add_channel("joint_link_velocity", 3, 0.0);
-  ch_contact_v_ = filter_.add_channel("contact_velocity", 3, 0.0);
-  ch_contact_p_ = filter_.add_channel("contact_position", 3, 0.0);
-  ch_contact_h_ = filter_.add_channel("contact_height", 1, 0.0);
-  ch_contact_vz_ = filter_.add_channel("contact_vertical_velocity", 1, 0.0);
+  const double cg = params_.contact_gate_probability;
+  ch_contact_v_ = filter_.add_channel("contact_velocity", 3, cg);
+  ch_contact_p_ = filter_.add_channel("contact_position", 3, cg);
+  ch_contact_h_ = filter_.add_channel("contact_height", 1, cg);
+  ch_contact_vz_ = filter_.add_channel("contact_vertical_velocity", 1, cg);
   ch_heading_ = filter_.add_channel("heading", 1, params_.heading_gate_probability);
   ch_gravity_ = filter_.add_channel("gravity", 3, 0.0);
   ch_hinge_ = filter_.add_channel("joint_hinge", 1, params_.hinge_gate_probability);
@@ -661,8 +672,10 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     const SensorBlocks& b = blocks_[static_cast<std::size_t>(i)];
     const Accumulator& a = acc_[static_cast<std::size_t>(i)];
     const auto put = [&](auto row, int r, auto col, int c) {
+      // An exact identity diagonal block (p, v, b_g) is left out: the Transition treats F as the identity there and
+      // copies those rows instead of multiplying them by I (3 of the 10 products per sensor).
       const Matrix3d block = a.Phi.block<3, 3>(3 * r, 3 * c);
-      if (r == c || !block.isZero(0.0)) transition_.set(row, col, block);
+      if (r == c ? block != Matrix3d::Identity() : !block.isZero(0.0)) transition_.set(row, col, block);
       if (r <= c) {
         const Matrix3d qb = a.Q.block<3, 3>(3 * r, 3 * c);
         if (!qb.isZero(0.0)) transition_.add_noise(row, col, qb);
@@ -891,7 +904,7 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     eskf::Measurement<1> hm =
         heading_measurement(filter_.state(), b, s.m_S, beta_ref, params_.heading_sigma / horizontal);
     add_common_heading(hm, b);
-    const eskf::UpdateResult r = filter_.update(ch_heading_, hm);
+    const eskf::UpdateResult r = filter_.update(ch_heading_, hm, true, local_scope());
     fold_common();
     Suspicion& su = suspicion_[static_cast<std::size_t>(i)];
     if (r.accepted()) {

@@ -28,8 +28,13 @@
 //     scalar chi^2-gated update through the parent's and child's segment orientations;
 //   heading (magnetometer, optional): the horizontal field direction of each sensor whose field agrees with the
 //     calibration's reference in magnitude and dip (else the sample is flagged disturbed and not used), chi^2-gated.
-// Covariance: `dense` keeps every cross-sensor covariance (the reference), `per_sensor` keeps it block-diagonal by
-// sensor (eskf::Filter::set_covariance_groups): exact per update, O(sensors) per frame instead of O(sensors^2).
+// Covariance: `dense` (the default) keeps every cross-sensor covariance: the joint links correlate all sensors, so
+// an error common to the whole body (velocity, position, heading) is part of the covariance and every absolute
+// measurement (a contact, a fix) corrects the whole body. Its cost is O(N^2) per update for N = 12 x sensors; the
+// magnetometer headings are local updates (eskf::UpdateScope::kLocal) and the SO(3) resets of the unmeasured
+// orientations are skipped below dense_reset_min_angle. `per_sensor` keeps the covariance block-diagonal by sensor
+// (eskf::Filter::set_covariance_groups): exact per update, O(sensors) per frame, but every link then shrinks both
+// sensors' marginals as if each told the other where the body is, and a common error becomes invisible.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -53,7 +58,8 @@ struct BodyFilterParams {
   double acc_noise_density = 0.01;      // m/s^2/sqrt(Hz): accelerometer white noise (MTx/MTw datasheets ~0.002) with
                                         // a margin of 5x for soft tissue, vibration and timing
   double gyr_bias_random_walk = 2e-4;   // rad/s/sqrt(s)
-  double correction_rate_hz = 60.0;     // Hz, joint, contact and heading corrections (<= the frame rate)
+  double correction_rate_hz = 30.0;     // Hz, joint, contact and heading corrections (<= the frame rate); 30 was as
+                                        // accurate as 60 with the dense covariance on the 14 clips, at half the cost
   double laxity_scale = 1.0;            // multiplies each joint's position_sigma (model YAML)
   // m, per link end: how well a sensor's position state knows where its segment's joints are, beyond the joint's
   // own laxity: skin and soft-tissue motion, the mounting lever arm's error, and the position state's own drift
@@ -89,7 +95,18 @@ struct BodyFilterParams {
   // deg: a joint whose middle Euler angle is within this of +-90 deg (gimbal lock: its other two angles are
   // ill-defined) is skipped and counted (joint_rotation_gimbal_skipped).
   double gimbal_guard_deg = 10.0;
-  std::string covariance = "per_sensor";  // per_sensor | dense
+  // dense (the default): every cross-covariance (a velocity, position or heading error common to the whole body is
+  // seen, and the contacts correct it); per_sensor: block-diagonal by sensor, ~3x faster, blind to those common
+  // errors (docs/body_engine.md, "The common-mode errors").
+  std::string covariance = "dense";  // dense | per_sensor
+  // Dense covariance only. The magnetometer heading updates (one scalar per sensor and correction) as
+  // eskf::UpdateScope::kLocal: full gain and state correction (the correlated sensors turn with them), covariance
+  // downdated on their own sensor's rows and columns only (conservative), O(N) instead of O(N^2) each. The gravity
+  // updates stay full: local, they cost 0.5 deg on the stairs clip (docs/performance.md).
+  bool dense_local_updates = true;
+  // rad: the SO(3) reset of the orientations a dense update does not measure only beyond this correction
+  // (eskf::Filter::set_reset_min_angle; 0: always).
+  double dense_reset_min_angle = 1e-3;
   // Initial uncertainty (after calibration).
   double init_orientation_sigma = 0.03;  // rad
   double init_position_sigma = 0.02;     // m
@@ -99,6 +116,7 @@ struct BodyFilterParams {
   double contact_velocity_sigma = 0.1;   // m/s, zero velocity of a landmark in contact (a foot rolls over its heel)
   double contact_position_sigma = 0.03;  // m, horizontal pin at the touch-down point (the roll moves it by cm)
   double contact_height_sigma = 0.005;   // m, the contact surface height
+  double contact_gate_probability = 0.0;  // chi^2 gate of the contact updates (0: none)
   // Inclination from gravity (the idea of the single-sensor engine: the accelerometer low-passed in a gyro-only
   // quasi-inertial frame, where external accelerations average out; engine/ahrs/ahrs.h).
   double gravity_lp_tau_s = 3.0;         // s, the low-pass time constant
@@ -375,6 +393,9 @@ class BodyFilter {
                  bool acc_clipped);
   bool clipped(const Eigen::Vector3d& x, const Eigen::Vector3d& previous, double range, double detect_min) const;
   void correct(std::span<const ContactConstraint> contacts);
+  eskf::UpdateScope local_scope() const {
+    return params_.dense_local_updates ? eskf::UpdateScope::kLocal : eskf::UpdateScope::kFull;
+  }
   void correct_joint_rotations();
   void refresh_estimates();
 

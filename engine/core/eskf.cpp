@@ -237,8 +237,9 @@ void Filter::predict(const Transition& F) {
   check_diagonal();
 }
 
-void Filter::inject_and_reset(const Eigen::VectorXd& dx) {
+void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, int n_measured) {
   state_.plus(dx);
+  const double min2 = reset_min_angle_ * reset_min_angle_;
   // Reset: the error after injection is dtheta' ~= (I - 0.5 [dtheta]x) (dtheta - dtheta_hat) for each SO(3) block
   // (Sola 2017, "Quaternion kinematics for the error-state Kalman filter", sec. 7.2, for a local error).
   Eigen::MatrixXd& P = state_.covariance();
@@ -246,6 +247,10 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx) {
     if (!b.is_so3) continue;
     const Eigen::Vector3d d = dx.segment<3>(b.err_offset);
     if (d.squaredNorm() < 1e-16) continue;
+    if (min2 > 0.0 && d.squaredNorm() <= min2 &&
+        std::find(measured, measured + n_measured, b.err_offset) == measured + n_measured) {
+      continue;
+    }
     const Eigen::Matrix3d G = Eigen::Matrix3d::Identity() - 0.5 * math::skew(d);
     const int o = b.err_offset;
     if (grouped()) {  // the block's rows and columns are zero outside its group

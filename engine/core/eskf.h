@@ -11,7 +11,10 @@
 // into the nominal state (State::plus) and resets the error (SO(3) reset Jacobian), counting every decision.
 //
 // Cost: a measurement touching blocks of total width w costs O(N w M) for P H^T and O(N^2 M) for the covariance
-// update, never O(N^3): a joint constraint between two segments of a 300-state body touches 2 x 3 columns.
+// update, never O(N^3): a joint constraint between two segments of a 300-state body touches 2 x 3 columns. An
+// update with UpdateScope::kLocal downdates only the measured blocks' rows and columns, O(N w M) (conservative; see
+// UpdateScope), and set_reset_min_angle skips the O(N) SO(3) resets of the tiny corrections an update makes to the
+// orientations it does not measure.
 //
 // Numerical safety (the covariance stays symmetric positive semi-definite):
 //   1. Prediction: F P F^T + Q with Q >= 0; the touched rows/columns are re-symmetrised.
@@ -223,6 +226,16 @@ struct ChannelStats {
 
 enum class UpdateForm { kSymmetricDowndate, kJoseph };
 
+// How far a dense update reaches into the covariance.
+//   kFull: P <- P - W W^T over the whole matrix (the Kalman posterior, O(N^2 M)).
+//   kLocal: the gain, the gate and the state correction are the full update's (every correlated block is corrected),
+//     but the covariance is downdated on the rows and columns of the measured blocks only, O(N w M). The part left
+//     out is W_o W_o^T (W restricted to the other rows), which is PSD: the covariance stays an upper bound of the full
+//     update's (conservative, never over-confident), and exact for every entry that involves a measured block.
+//     Meant for measurements local to one sensor (a magnetometer heading) in a large dense state; always the
+//     symmetric downdate's rows (not the Joseph form). Grouped filters ignore it (their updates are local already).
+enum class UpdateScope { kFull, kLocal };
+
 namespace detail {
 // dst += sign * a * b. Small dynamic products go coefficient-wise (Eigen's blocked GEMM costs ~0.5 us of setup,
 // more than a 12 x 12 product itself); large ones (the 300-state body) take the blocked path.
@@ -253,6 +266,12 @@ class Filter {
   std::string summary() const;
 
   void set_update_form(UpdateForm f) { form_ = f; }
+  // SO(3) reset of the blocks a dense update does not measure: only when their injected correction exceeds this
+  // angle (rad). The reset G = I - [dtheta]x / 2 changes a block's covariance by O(|dtheta|) relatively; in a dense
+  // body every update corrects all 17 orientations through their correlations, by 1e-4 rad typically, and their
+  // resets (3 strided rows and columns each) cost as much as the update itself. 0 (the default): every block whose
+  // correction is not zero, as before. The measured blocks are always reset.
+  void set_reset_min_angle(double rad) { reset_min_angle_ = rad; }
 
   // Keeps the covariance block-diagonal by groups (see the header comment). Groups are [offset, offset + dim) of
   // the error state: disjoint and together covering it (std::invalid_argument otherwise). The cross-group
@@ -270,7 +289,8 @@ class Filter {
 
   // Gate, update, inject, reset. `gate` = false bypasses the gate for this call (counted as usual).
   template <int M>
-  UpdateResult update(ChannelId channel, const Measurement<M>& m, bool gate = true);
+  UpdateResult update(ChannelId channel, const Measurement<M>& m, bool gate = true,
+                      UpdateScope scope = UpdateScope::kFull);
 
   // Chi^2 of a measurement against the current state without applying it (for detectors).
   template <int M>
@@ -288,7 +308,9 @@ class Filter {
     if (buf.size() < size) buf.resize(size);
     return buf.data();
   }
-  void inject_and_reset(const Eigen::VectorXd& dx);
+  // Injects dx and resets the SO(3) blocks: those starting at one of the `measured` offsets always, the others when
+  // their correction exceeds reset_min_angle_.
+  void inject_and_reset(const Eigen::VectorXd& dx, const int* measured = nullptr, int n_measured = 0);
   void predict_grouped(const Transition& F);
   template <int M>
   UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
@@ -314,6 +336,7 @@ class Filter {
   State state_;
   std::vector<ChannelStats> channels_;
   UpdateForm form_ = UpdateForm::kSymmetricDowndate;
+  double reset_min_angle_ = 0.0;
   uint64_t repairs_ = 0;
   // Scratch, sized on first use, so steady-state steps do not allocate.
   Eigen::MatrixXd scratch_rows_, scratch_cols_;  // predict: touched rows x n, n x touched columns
@@ -372,7 +395,7 @@ double Filter::mahalanobis2(const Measurement<M>& m) const {
 }
 
 template <int M>
-UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gate) {
+UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gate, UpdateScope scope) {
   const ChannelStats& ch = channels_[channel.index];
   UpdateResult result;
   result.threshold = (gate && ch.gate_probability > 0.0) ? ch.threshold : std::numeric_limits<double>::infinity();
@@ -396,7 +419,29 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
   K.noalias() = PHt.lazyProduct(S_inv);
   dx_.resize(n);
   dx_.noalias() = K.lazyProduct(m.residual);
-  if (form_ == UpdateForm::kSymmetricDowndate) {
+  int measured[Measurement<M>::kMaxBlocks];
+  for (int i = 0; i < m.block_count(); ++i) measured[i] = m.column(i).err_offset;
+  if (scope == UpdateScope::kLocal) {
+    // W = P H^T L^-T; the measured blocks' rows P_b. -= W_b W^T, then their columns as the rows' transpose (the
+    // measured-measured entries are in the rows already; P stays exactly symmetric).
+    const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
+    NxM<M> W(scratch(buf_w_, n * M), n, M);
+    W.noalias() = PHt.lazyProduct(L_inv.transpose());
+    const auto first = [&](int i) {  // a block can carry two Jacobian columns: its rows are downdated once
+      for (int k = 0; k < i; ++k)
+        if (measured[k] == measured[i]) return false;
+      return true;
+    };
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      if (!first(i)) continue;
+      P.middleRows(c.err_offset, c.dim).noalias() -= W.middleRows(c.err_offset, c.dim).lazyProduct(W.transpose());
+    }
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      if (first(i)) P.middleCols(c.err_offset, c.dim) = P.middleRows(c.err_offset, c.dim).transpose();
+    }
+  } else if (form_ == UpdateForm::kSymmetricDowndate) {
     // W = P H^T L^-T  ->  P - W W^T == P - K S K^T == (I - K H) P.
     const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
     NxM<M> W(scratch(buf_w_, n * M), n, M);
@@ -414,7 +459,7 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     P.noalias() += K * m.noise * K.transpose();
     P = 0.5 * (P + P.transpose()).eval();
   }
-  inject_and_reset(dx_);
+  inject_and_reset(dx_, measured, m.block_count());
   check_diagonal();
   return count(channel, result, result.chi2);
 }

@@ -3,6 +3,10 @@
 #   kinetrack process skate.ktr -o out --declination 3 --config examples/scenarios/skater_body.yaml \
 #       --aiding examples/scenarios/skater_lpm_no_mag.yaml -q
 body:
+  # Validated with the per-sensor covariance and its common states at 60 Hz (before the dense default of
+  # 2026-12-13, docs/body_engine.md "The common-mode errors"): kept so until re-measured with the dense one.
+  covariance: per_sensor
+  correction_rate_hz: 60
   use_magnetometer: false       # the rink's steel cooling pipes: tens of uT at the feet; the LPM track gives the heading
   acc_noise_density: 0.1        # m/s^2/sqrt(Hz): g-level accelerations in the bends (as the skier)
   link_velocity_sigma: 0.1      # m/s: carries the helmet tag's information to the whole body

@@ -332,12 +332,14 @@ TEST(BodyFilterGuard, CommonVelocityErrorIsRemovedAtTheContacts) {
   const std::vector<Vector3d> v0(start.q_GS.size(), Vector3d(0.0, 0.5, 0.0));
   const int pelvis = layout.sensor_on(*m.find_segment("Pelvis"));
   BodyFilterParams off;
+  off.covariance = "per_sensor";  // the guard is the per-sensor covariance's patch (the dense one: the test below)
+  off.correction_rate_hz = 60.0;  // as when this was measured
   off.body_velocity_reset_mps = 0.0;
   const auto without = planted_run(layout, start, off, v0, 1.0);
   ASSERT_TRUE(without);
   EXPECT_GT(without->sensor(pelvis).v_G.norm(), 0.3);
   EXPECT_EQ(without->counters().body_velocity_resets, 0u);
-  BodyFilterParams on;
+  BodyFilterParams on = off;
   on.body_velocity_reset_mps = 0.1;  // the guard is off by default (docs/body_engine.md)
   const auto with = planted_run(layout, start, on, v0, 1.0);
   ASSERT_TRUE(with);
@@ -350,6 +352,45 @@ TEST(BodyFilterGuard, CommonVelocityErrorIsRemovedAtTheContacts) {
   const auto still = planted_run(layout, start, on, std::vector<Vector3d>(v0.size(), Vector3d::Zero()), 1.0);
   ASSERT_TRUE(still);
   EXPECT_EQ(still->counters().body_velocity_resets, 0u);
+}
+
+// The dense covariance sees the common velocity error that the per-sensor one cannot: the links correlate every
+// sensor's position and velocity, so the two heels' zero velocity corrects the whole body, without the guard. With an
+// honest prior for the 0.5 m/s error (init_velocity_sigma 0.5), after 2 s the per-sensor filter leaves 0.24 m/s on
+// the pelvis, the dense one 0.11 (pelvis) and 0.15 (head, 1.5 m from the contacts) when this was written. The
+// default dense path (single-sensor updates local, small resets skipped) against the full dense reference: the
+// same correction to 0.01 m/s (the gain is the same; the local updates leave the covariance larger).
+TEST(BodyFilterGuard, DenseCovarianceCorrectsTheCommonVelocityAtTheContacts) {
+  const model::SkeletonModel& m = test::human23();
+  const TrackerStart start = standing_start(m);
+  const BodyLayout layout(m, start.alignments);
+  const std::vector<Vector3d> v0(start.q_GS.size(), Vector3d(0.0, 0.5, 0.0));
+  const int pelvis = layout.sensor_on(*m.find_segment("Pelvis"));
+  const int head = layout.sensor_on(*m.find_segment("Head"));
+  BodyFilterParams ps;
+  ps.covariance = "per_sensor";
+  ps.init_velocity_sigma = 0.5;
+  const auto per_sensor = planted_run(layout, start, ps, v0, 2.0);
+  BodyFilterParams dense = ps;
+  dense.covariance = "dense";
+  const auto fast = planted_run(layout, start, dense, v0, 2.0);
+  BodyFilterParams full = dense;
+  full.dense_local_updates = false;
+  full.dense_reset_min_angle = 0.0;
+  const auto reference = planted_run(layout, start, full, v0, 2.0);
+  ASSERT_TRUE(per_sensor && fast && reference);
+  EXPECT_EQ(fast->counters().body_velocity_resets, 0u);  // no guard involved
+  // Margins of ~20 % over the figures above; a dense filter that lost its cross-covariance would sit at 0.24.
+  EXPECT_GT(per_sensor->sensor(pelvis).v_G.norm(), 0.2);
+  for (const BodyFilter* f : {fast.get(), reference.get()}) {
+    EXPECT_LT(f->sensor(pelvis).v_G.norm(), 0.14);
+    EXPECT_LT(f->sensor(head).v_G.norm(), 0.19);
+  }
+  for (const int i : {pelvis, head}) {
+    EXPECT_LT((fast->sensor(i).v_G - reference->sensor(i).v_G).norm(), 0.03);
+    EXPECT_LT((fast->sensor(i).p_G - reference->sensor(i).p_G).norm(), 0.05);
+  }
+  EXPECT_EQ(fast->filter().covariance_repairs(), 0u);
 }
 
 // Contacts that disagree (one heel's sensor moving one way, the other's the other way) are no common error: no reset.

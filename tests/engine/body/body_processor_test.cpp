@@ -4,6 +4,8 @@
 // The figures the tolerances guard (measured when the test was written, this build):
 //   ideal sensors, per_sensor covariance: the 17 sensored segments' orientation RMSE 1.23 deg; dense 1.92 deg;
 //   Xsens MTx errors with 3 deg random mounting misalignment: 1.29 deg; the forearm out for 1 s: the others 1.26.
+// With the dense covariance at 30 Hz as the default (2026-12-13, docs/body_engine.md "The common-mode errors"):
+//   ideal sensors 0.594 deg (the default and the explicit dense test alike), MTx 0.741, forearm out 0.609.
 // The guards sit at about twice those: a regression of the filter, the calibration or the outputs (a frame late, a
 // wrong lever arm, a sign) costs several degrees. Unsensored segments (spine, neck, toes) are inferred by the model
 // and are not what these guard.
@@ -75,7 +77,7 @@ TEST_F(BodyProcessorTest, IdealSuitTracksTheWalk) {
   EXPECT_GT(r.counters.contact_updates, 100u);  // the feet touch down throughout the walk
   const eval::BodyMetrics m = score(r);
   const double e = sensored_rmse_deg(m, sensored_);
-  std::printf("ideal suit, per_sensor: sensored orientation RMSE %.3f deg, relative position %.4f m\n", e,
+  std::printf("ideal suit, default covariance: sensored orientation RMSE %.3f deg, relative position %.4f m\n", e,
               m.relative_position_rmse_m);
   EXPECT_LT(e, 2.0);
   EXPECT_LT(m.relative_position_rmse_m, 0.04);  // the skeleton's shape, inferred spine included

@@ -863,6 +863,80 @@ TEST(EskfGrouped, PredictionPerGroupAndCouplingsRejected) {
   EXPECT_THROW(grouped.predict(bad_noise), std::invalid_argument);
 }
 
+// UpdateScope::kLocal on a dense, fully correlated prior (vector blocks: no SO(3) reset, so the comparison is
+// exact): the same state correction as the full update (every correlated block moves), the same rows and columns for
+// the measured block, the prior elsewhere, and the difference to the full posterior is W_o W_o^T (PSD: an upper
+// bound, never over-confident).
+TEST(EskfLocal, LocalUpdateHasTheFullGainAndAnUpperBoundCovariance) {
+  std::mt19937 rng(23);
+  State s;
+  std::vector<BlockRef<Rn<3>>> b;
+  for (int i = 0; i < 6; ++i) b.push_back(s.add_vector<3>(indexed("x", i), random_vec3(rng), 0.1));
+  s.covariance() = 0.05 * random_spd(18, rng, 0.2);  // dense: every block correlated with every other
+  const MatrixXd P0 = s.covariance();
+  Filter full(s), local(s);
+  const ChannelId cf = full.add_channel("m", 3, 0.0), cl = local.add_channel("m", 3, 0.0);
+  Measurement<3> m;
+  m.residual = random_vec3(rng, 0.2);
+  m.add_jacobian(b[2], Mat3(random_matrix(3, 3, rng)));
+  m.noise = 0.01 * Mat3::Identity();
+  ASSERT_TRUE(full.update(cf, m).accepted());
+  ASSERT_TRUE(local.update(cl, m, true, UpdateScope::kLocal).accepted());
+  EXPECT_LT(max_abs(full.state().minus(local.state())), kRefTol);
+  EXPECT_GT(max_abs(local.state().minus(s)), 1e-3);  // the unmeasured blocks moved too (the correlated gain)
+  const MatrixXd& Pf = full.state().covariance();
+  const MatrixXd& Pl = local.state().covariance();
+  EXPECT_LT(max_abs(Pf.middleRows(6, 3) - Pl.middleRows(6, 3)), kRefTol);
+  EXPECT_LT(max_abs(Pf.middleCols(6, 3) - Pl.middleCols(6, 3)), kRefTol);
+  EXPECT_EQ(max_abs(Pl - Pl.transpose()), 0.0);
+  EXPECT_EQ(max_abs(Pl.topLeftCorner(6, 6) - P0.topLeftCorner(6, 6)), 0.0);   // unmeasured x unmeasured: the prior
+  EXPECT_EQ(max_abs(Pl.bottomRightCorner(9, 9) - P0.bottomRightCorner(9, 9)), 0.0);
+  // Pl - Pf == W_o W_o^T with W = P H^T L^-T restricted to the unmeasured rows.
+  const MatrixXd H = [&] {
+    MatrixXd h = MatrixXd::Zero(3, 18);
+    h.middleCols(6, 3) = m.H();
+    return h;
+  }();
+  const MatrixXd S = H * P0 * H.transpose() + MatrixXd(m.noise);
+  const MatrixXd L = S.llt().matrixL();
+  MatrixXd W = P0 * H.transpose() * L.transpose().inverse();
+  W.middleRows(6, 3).setZero();
+  EXPECT_LT(max_abs(Pl - Pf - W * W.transpose()), kRefTol);
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> eig(Pl - Pf);
+  EXPECT_GT(eig.eigenvalues().minCoeff(), -kRefTol);
+  EXPECT_GT(eig.eigenvalues().maxCoeff(), 1e-4);  // it does leave information out
+  EXPECT_EQ(local.covariance_repairs(), 0u);
+}
+
+// set_reset_min_angle: the orientations a dense update does not measure are reset only beyond the threshold; the
+// measured one always. Below every correction the threshold changes nothing; above, the unmeasured block keeps its
+// pre-reset covariance, which differs from the reset one by O(|dtheta|) relatively.
+TEST(EskfLocal, ResetThresholdSkipsOnlyTheSmallUnmeasuredResets) {
+  std::mt19937 rng(29);
+  State s;
+  std::vector<BlockRef<So3>> q;
+  for (int i = 0; i < 3; ++i) q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
+  s.covariance() = 0.01 * random_spd(9, rng, 0.2);
+  Measurement<3> m;
+  m.residual = random_vec3(rng, 0.05);
+  m.add_jacobian(q[0], Mat3(Mat3::Identity()));
+  m.noise = 0.01 * Mat3::Identity();
+  Filter always(s), tiny(s), large(s);
+  tiny.set_reset_min_angle(1e-9);
+  large.set_reset_min_angle(1.0);
+  for (Filter* f : {&always, &tiny, &large}) ASSERT_TRUE(f->update(f->add_channel("m", 3, 0.0), m).accepted());
+  const Eigen::VectorXd dx = always.state().minus(s);
+  ASSERT_GT(dx.segment<3>(3).norm(), 1e-6);  // q1 is corrected through its correlation
+  EXPECT_EQ(max_abs(always.state().covariance() - tiny.state().covariance()), 0.0);
+  const MatrixXd& Pa = always.state().covariance();
+  const MatrixXd& Pb = large.state().covariance();
+  EXPECT_EQ(max_abs(Pa.block(0, 0, 3, 3) - Pb.block(0, 0, 3, 3)), 0.0);  // the measured block: reset in both
+  const double d = dx.segment<6>(3).norm();
+  const double diff = max_abs(Pa.block(3, 3, 6, 6) - Pb.block(3, 3, 6, 6));
+  EXPECT_GT(diff, 0.0);
+  EXPECT_LT(diff, 2.0 * d * max_abs(Pb.block(3, 3, 6, 6)));  // |G P G^T - P| <= ~|dtheta| |P|
+}
+
 TEST(EskfGrouped, GroupsMustCoverTheStateWithoutSplittingBlocks) {
   std::mt19937 rng(19);
   Grouped g(rng);
