@@ -306,6 +306,7 @@ struct NavScenario {
   double duration_s = 0.0;  // s, the clip repeats until the session is this long (then `until: path` holds)
   int seed = 1;
   bool zupt = true;
+  bool foot_lock = false;  // simulate --foot-lock: the clips' planted feet do not slide (docs/session_truth.md)
 };
 const config::Schema<NavScenario>& nav_scenario_schema() {
   static const auto s =
@@ -316,7 +317,8 @@ const config::Schema<NavScenario>& nav_scenario_schema() {
           .add("imu_stream", &NavScenario::imu_stream, "the navigated IMU stream")
           .add("duration_s", &NavScenario::duration_s, "s", "session length (the clip repeats)", {0.0, 86400.0})
           .add("seed", &NavScenario::seed, "1", "simulation seed", {0, 1000000000})
-          .add("zupt", &NavScenario::zupt, "foot-mounted mode (navigate --zupt)");
+          .add("zupt", &NavScenario::zupt, "foot-mounted mode (navigate --zupt)")
+          .add("foot_lock", &NavScenario::foot_lock, "simulate with the foot-skate cleanup (simulate --foot-lock)");
   return s;
 }
 
@@ -345,11 +347,12 @@ int run_evaluate_nav(const EvaluateNavOptions& o) {
   std::stringstream ss(sc.suits);
   for (std::string s; std::getline(ss, s, ',');)
     if (!s.empty()) suits.push_back(s);
-  fmt::print("Navigation scenario {} ({} on {}, IMU {}, seed {})\n", o.scenario, fs::path(sc.motion).filename().string(),
-             sc.path.empty() ? "no path" : sc.path, sc.imu_stream, sc.seed);
-  fmt::print("{:<16} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>10} {:>9} {:>10} {:>11} {:>8} {:>8} {:>8} {:>6} {:>6}\n",
+  fmt::print("Navigation scenario {} ({} on {}, IMU {}, seed {}{})\n", o.scenario,
+             fs::path(sc.motion).filename().string(), sc.path.empty() ? "no path" : sc.path, sc.imu_stream, sc.seed,
+             sc.foot_lock ? ", feet locked" : "");
+  fmt::print("{:<16} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>10} {:>9} {:>10} {:>11} {:>8} {:>8} {:>8} {:>6} {:>6} {:>8}\n",
              "suit", "dist_m", "final_m", "final_%", "ref_dist", "ref_m", "ref_%", "head_rms", "head_max", "stance_v",
-             "zupt_nis", "zaru_nis", "mag_upd", "mag_rej", "still", "hdr");
+             "zupt_nis", "zaru_nis", "mag_upd", "mag_rej", "still", "hdr", "stride_%");
   for (const std::string& suit : suits) {
     sim::SimulationSpec spec;
     spec.motion_path = resolve_input(sc.motion, o.scenario);
@@ -358,6 +361,7 @@ int run_evaluate_nav(const EvaluateNavOptions& o) {
     spec.seed = static_cast<std::uint64_t>(sc.seed);
     spec.session.duration_s = sc.duration_s;
     spec.session.until = "path";
+    spec.session.foot_lock = sc.foot_lock;
     spec.created = "2026-01-01T00:00:00Z";
     const std::string stem = fs::path(suit).stem().string();
     const std::string rec = (fs::path(work) / (stem + ".ktr")).string();
@@ -395,20 +399,26 @@ int run_evaluate_nav(const EvaluateNavOptions& o) {
         }
       return any ? std::to_string(sum) : "-";
     };
-    fmt::print("{:<16} {} {} {:>9} {} {} {:>9} {} {} {} {} {} {:>8} {:>8} {:>6} {:>6}\n", stem, cell(m.distance_m, 1, 9),
+    const std::string stride_pct =
+        m.strides && m.strides->strides > 0 && m.strides->stride_length_m > 0.0
+            ? fmt::format("{:+.2f}", 100.0 * m.strides->nav_along_sum_m / m.strides->stride_length_m)
+            : "-";
+    fmt::print("{:<16} {} {} {:>9} {} {} {:>9} {} {} {} {} {} {:>8} {:>8} {:>6} {:>6} {:>8}\n", stem, cell(m.distance_m, 1, 9),
                cell(m.final_err_h, 3, 10), pct(m.final_err_h, m.distance_m), cell(m.distance_ref_m, 1, 10),
                cell(m.final_err_ref_h, 3, 9), pct(m.final_err_ref_h, m.distance_ref_m),
                cell(m.heading_rms_after_10s_deg, 2, 10), cell(m.heading_max_after_10s_deg, 2, 9),
                cell(m.stance_speed_mean_mps, 3, 10), cell(nis_v, 2, 11), cell(nis_w, 2, 8), count({"mag_updates"}),
                count({"mag_norm_rejected", "mag_dip_rejected", "mag_gated", "mag_unstable"}),
-               count({"still_updates"}), count({"hdr_updates"}));
+               count({"still_updates"}), count({"hdr_updates"}), stride_pct);
   }
   fmt::print("final: horizontal error at the end against the truth; ref: against the stance reference (the truth "
              "less its own displacement during the detected stances: docs/navigation.md); head: heading error (deg) "
              "from motion + 10 s; stance_v: mean truth speed (m/s) during the ZUPTs; nis: mean NIS per update (3 "
              "dof); mag_upd / mag_rej: stance magnetometer heading updates applied / refused (norm, dip, unstable, "
              "gate); still: gyro-bias updates of the still detector; hdr: heuristic drift reduction updates "
-             "(docs/zero_velocity.md, \"Heading aids\"). Files in {}\n",
+             "(docs/zero_velocity.md, \"Heading aids\"); stride_%: the navigator's along-track stride-length error, summed "
+             "over the strides, in % of their true length (a final error cancels on a closed path; this does not: "
+             "docs/navigation.md, \"Where the stride error comes from\"). Files in {}\n",
              work);
   return 0;
 }

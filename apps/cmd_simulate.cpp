@@ -33,6 +33,7 @@ int run_simulate(const SimulateOptions& o) {
   spec.session.hand_touch_s = o.hand_touch_s;
   spec.session.declared_height_m = o.declared_height_m;
   spec.session.declared_arm_span_m = o.declared_arm_span_m;
+  spec.session.foot_lock = o.foot_lock;
   if (const std::string problem = sim::validate(spec.session); !problem.empty()) {
     throw std::invalid_argument("simulate: session." + problem);
   }
@@ -100,7 +101,11 @@ int run_simulate(const SimulateOptions& o) {
     j["foot_skate"] = {{"contact_s", f.contact_s},           {"stances", f.stances},
                        {"speed_rms_mps", f.speed_rms_mps},   {"speed_p95_mps", f.speed_p95_mps},
                        {"speed_max_mps", f.speed_max_mps},   {"slide_median_m", f.slide_median_m},
-                       {"slide_p95_m", f.slide_p95_m},       {"slide_max_m", f.slide_max_m}};
+                       {"slide_p95_m", f.slide_p95_m},       {"slide_max_m", f.slide_max_m},
+                       {"clip_stance_s", f.clip_stance_s},   {"stance_speed_rms_mps", f.stance_speed_rms_mps},
+                       {"stance_speed_p95_mps", f.stance_speed_p95_mps},
+                       {"stance_speed_max_mps", f.stance_speed_max_mps},
+                       {"foot_lock", s.foot_lock}};
     j["junctions"] = nlohmann::json::array();
     for (const sim::JunctionReport& r : s.skate.junctions) {
       j["junctions"].push_back({{"instance", r.instance},
@@ -132,10 +137,10 @@ int run_simulate(const SimulateOptions& o) {
   fmt::print("  truth: {} samples at {:g} Hz of {} segments, centre of mass, contacts{}\n", s.truth_samples,
              s.truth_rate_hz, 23, spec.sensor_truth ? ", per-sensor truth" : "");
   const sim::FootSkate& f = s.skate.motion;
-  fmt::print("  foot skate in contact: {:.1f} s, {} stances, horizontal speed RMS {:.3f} m/s (p95 {:.3f}), slide per "
+  fmt::print("  foot skate in contact{}: {:.1f} s, {} stances, horizontal speed RMS {:.3f} m/s (p95 {:.3f}), slide per "
              "stance median {:.1f} cm (p95 {:.1f}, max {:.1f})\n",
-             f.contact_s, f.stances, f.speed_rms_mps, f.speed_p95_mps, 100.0 * f.slide_median_m,
-             100.0 * f.slide_p95_m, 100.0 * f.slide_max_m);
+             s.foot_lock ? " (foot-locked)" : "", f.contact_s, f.stances, f.speed_rms_mps, f.speed_p95_mps,
+             100.0 * f.slide_median_m, 100.0 * f.slide_p95_m, 100.0 * f.slide_max_m);
   if (!s.skate.junctions.empty()) {
     double speed = 0.0, slide = 0.0, accel = 0.0, blend = 0.0;
     int anchored = 0;

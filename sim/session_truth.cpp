@@ -156,6 +156,148 @@ Junction find_junction(const KinematicSource& a, const KinematicSource& b,
   return best;
 }
 
+// ---- foot lock (header comment, "Foot lock") ----
+constexpr double kLockStep = 1.0 / 240.0;       // s, the correction's grid
+constexpr double kLockHeightEdge = 0.01;        // m, W_z falls from 1 at kPlantedHeight to 0 this much higher
+constexpr double kLockSpeedEdge = 0.10;         // m/s, W_v falls from 1 at kPlantedSpeed to 0 this much faster
+constexpr double kLockSigma = 0.030;            // s, the Gaussian low-pass (-3 dB at 0.1325 / sigma = 4.4 Hz)
+constexpr double kLockPivotBand = 0.005;        // m, the soft minimum that picks a foot's lowest landmark
+
+// A clip with its root (and so the whole body) translated horizontally by d(t).
+class FootLockedClip final : public KinematicSource {
+ public:
+  FootLockedClip(const KinematicSource& clip, const std::vector<model::LandmarkIndex>& floor) : clip_(clip) {
+    const double T = clip.t_end_s();
+    const std::size_t nodes = std::max<std::size_t>(2, static_cast<std::size_t>(std::ceil(T / kLockStep)) + 1);
+    h_ = T / static_cast<double>(nodes - 1);
+    const model::SkeletonModel& m = clip.model();
+    std::vector<SegmentState> x;
+    std::vector<Vector3d> u(nodes, Vector3d::Zero());
+    const auto ramp = [](double value, double full, double edge) {
+      return std::clamp(1.0 - (value - full) / edge, 0.0, 1.0);
+    };
+    // The feet: floor landmarks grouped by their name's side (Right*, Left*; any other landmark is a foot of its
+    // own).
+    std::vector<int> foot(floor.size());
+    int feet = 0;
+    {
+      std::vector<std::string> sides;
+      for (std::size_t l = 0; l < floor.size(); ++l) {
+        const std::string& name = m.landmark(floor[l]).name;
+        std::string side = name.rfind("Right", 0) == 0 ? "Right" : name.rfind("Left", 0) == 0 ? "Left" : name;
+        const auto it = std::find(sides.begin(), sides.end(), side);
+        foot[l] = static_cast<int>(it - sides.begin());
+        if (it == sides.end()) sides.push_back(side);
+      }
+      feet = static_cast<int>(sides.size());
+    }
+    std::vector<PointState> ps(floor.size());
+    std::vector<double> w(floor.size());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      clip.evaluate(static_cast<double>(j) * h_, x);
+      for (std::size_t l = 0; l < floor.size(); ++l) {
+        const model::Landmark& lm = m.landmark(floor[l]);
+        ps[l] = point_state(x[lm.segment.slot()], lm.p_B);
+        const bool finite = ps[l].p_G.allFinite() && ps[l].v_G.allFinite();  // a degenerate frame: no lock from it
+        w[l] = finite ? ramp(ps[l].p_G.z(), kPlantedHeight, kLockHeightEdge) *
+                            ramp(ps[l].v_G.norm(), kPlantedSpeed, kLockSpeedEdge)
+                      : 0.0;
+      }
+      Vector3d sum = Vector3d::Zero();
+      double weight = 0.0;
+      for (int f = 0; f < feet; ++f) {
+        // The foot's contact point: its lowest landmark in stance, softly (alpha = exp(-(z - z_low) / 5 mm), so
+        // that heel and toe share while both are down and the pivot passes smoothly from heel to toe).
+        double low = std::numeric_limits<double>::infinity();
+        for (std::size_t l = 0; l < floor.size(); ++l) {
+          if (foot[l] == f && w[l] > 0.0) low = std::min(low, ps[l].p_G.z());
+        }
+        if (!std::isfinite(low)) continue;
+        Vector3d v = Vector3d::Zero();
+        double a_sum = 0.0, wf = 0.0;
+        for (std::size_t l = 0; l < floor.size(); ++l) {
+          if (foot[l] != f || w[l] <= 0.0) continue;
+          const double alpha = std::exp(-(ps[l].p_G.z() - low) / kLockPivotBand) * w[l];
+          v += alpha * horizontal(ps[l].v_G);
+          a_sum += alpha;
+          wf = std::max(wf, w[l]);
+        }
+        sum += wf * v / a_sum;
+        weight += wf;
+      }
+      u[j] = -sum / std::max(1.0, weight);
+    }
+    // The zero-phase Gaussian low-pass (truncated at 4 sigma, renormalised at the clip's ends).
+    const int half = static_cast<int>(std::ceil(4.0 * kLockSigma / h_));
+    std::vector<double> kernel(static_cast<std::size_t>(2 * half + 1));
+    for (int i = -half; i <= half; ++i) {
+      const double r = i * h_ / kLockSigma;
+      kernel[static_cast<std::size_t>(i + half)] = std::exp(-0.5 * r * r);
+    }
+    std::vector<Vector3d> f(nodes, Vector3d::Zero());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      double norm = 0.0;
+      for (int i = -half; i <= half; ++i) {
+        const long long k = static_cast<long long>(j) + i;
+        if (k < 0 || k >= static_cast<long long>(nodes)) continue;
+        const double kw = kernel[static_cast<std::size_t>(i + half)];
+        f[j] += kw * u[static_cast<std::size_t>(k)];
+        norm += kw;
+      }
+      f[j] /= norm;
+    }
+    // d'' at the nodes (central differences, one-sided at the ends), then d', d by exact integration of the
+    // piecewise-linear d''.
+    a_.assign(nodes, Vector3d::Zero());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      const std::size_t lo = j == 0 ? 0 : j - 1, hi = std::min(nodes - 1, j + 1);
+      a_[j] = (f[hi] - f[lo]) / (static_cast<double>(hi - lo) * h_);
+    }
+    v_.assign(nodes, Vector3d::Zero());
+    d_.assign(nodes, Vector3d::Zero());
+    v_[0] = f[0];
+    for (std::size_t j = 0; j + 1 < nodes; ++j) {
+      v_[j + 1] = v_[j] + 0.5 * h_ * (a_[j] + a_[j + 1]);
+      d_[j + 1] = d_[j] + h_ * v_[j] + h_ * h_ * (a_[j] / 3.0 + a_[j + 1] / 6.0);
+    }
+  }
+  const model::SkeletonModel& model() const override { return clip_.model(); }
+  double t_end_s() const override { return clip_.t_end_s(); }
+  void evaluate(double t_s, std::vector<SegmentState>& out) const override {
+    clip_.evaluate(t_s, out);
+    Vector3d d, v, a;
+    correction(t_s, d, v, a);
+    for (SegmentState& o : out) {
+      o.p_G += d;
+      o.v_G += v;
+      o.a_G += a;
+    }
+  }
+  // d, d', d'' at clip time t_s (clamped to the clip: before 0 and after its end the correction holds still).
+  void correction(double t_s, Vector3d& d, Vector3d& v, Vector3d& a) const {
+    const std::size_t nodes = d_.size();
+    const double t_end = h_ * static_cast<double>(nodes - 1);
+    if (!(t_s > 0.0) || t_s >= t_end) {  // NaN lands here too (the clip's own evaluate decides what NaN gives)
+      const std::size_t j = t_s >= t_end ? nodes - 1 : 0;
+      d = d_[j];
+      v = t_s == 0.0 || t_s == t_end ? v_[j] : Vector3d::Zero();
+      a = t_s == 0.0 || t_s == t_end ? a_[j] : Vector3d::Zero();
+      return;
+    }
+    const std::size_t j = std::min(nodes - 2, static_cast<std::size_t>(t_s / h_));
+    const double r = t_s - static_cast<double>(j) * h_;
+    const Vector3d jerk = (a_[j + 1] - a_[j]) / h_;
+    a = a_[j] + jerk * r;
+    v = v_[j] + a_[j] * r + 0.5 * jerk * r * r;
+    d = d_[j] + v_[j] * r + 0.5 * a_[j] * r * r + jerk * r * r * r / 6.0;
+  }
+
+ private:
+  const KinematicSource& clip_;
+  double h_ = kLockStep;
+  std::vector<Vector3d> d_, v_, a_;  // at the nodes j h_
+};
+
 std::vector<const KinematicSource*> sources_of(std::span<const MotionTruth* const> clips) {
   return {clips.begin(), clips.end()};
 }
@@ -206,7 +348,10 @@ const config::Schema<SessionOptions>& session_options_schema() {
                {0.0, 3.0})
           .add("declared_arm_span_m", &O::declared_arm_span_m, "m",
                "0: the clip's; else the arm span the recording's header declares (the truth keeps the clip's body)",
-               {0.0, 3.5});
+               {0.0, 3.5})
+          .add("foot_lock", &O::foot_lock,
+               "false: the clips as captured (their planted feet skate); true: each clip's root moves horizontally "
+               "so that its feet in stance do not slide (orientations and heights unchanged)");
   return s;
 }
 
@@ -287,19 +432,31 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
     double t_clip = 0.0, heading0 = 0.0;
     Vector3d o = Vector3d::Zero(), drift = Vector3d::Zero();
   };
+  if (floor.empty()) floor = m.contact_candidates();
   std::vector<Source> src(clips_.size());
+  std::vector<const KinematicSource*> given;  // foot_lock: the clips as given, parallel to locked_
   for (std::size_t k = 0; k < clips_.size(); ++k) {
-    const KinematicSource& c = *clips_[k];
     Source& s = src[k];
-    s.t_clip = c.t_end_s();
+    s.t_clip = clips_[k]->t_end_s();
     if (!(s.t_clip > 0.0) || !std::isfinite(s.t_clip)) {
       throw std::invalid_argument(fmt::format("SessionTruth: {} lasts {} s; it needs a positive duration", label(k),
                                               s.t_clip));
     }
-    if (const std::string why = model_mismatch(m, c.model()); !why.empty()) {
+    if (const std::string why = model_mismatch(m, clips_[k]->model()); !why.empty()) {
       throw std::invalid_argument(
           fmt::format("SessionTruth: {} has another model than clip 0 ({}): {}", label(k), m.name(), why));
     }
+    if (options_.foot_lock) {  // one foot-locked clip per distinct clip
+      const auto it = std::find(given.begin(), given.end(), clips_[k]);
+      if (it == given.end()) {
+        given.push_back(clips_[k]);
+        locked_.push_back(std::make_shared<const FootLockedClip>(*clips_[k], floor));
+        clips_[k] = locked_.back().get();
+      } else {
+        clips_[k] = locked_[static_cast<std::size_t>(it - given.begin())].get();
+      }
+    }
+    const KinematicSource& c = *clips_[k];
     c.evaluate(0.0, s.s0);
     c.evaluate(s.t_clip, s.s1);
     s.heading0 = forward_heading(s.s0[0].q_GB);
@@ -307,7 +464,6 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
     s.drift = horizontal(s.s1[0].p_G - s.s0[0].p_G) / s.t_clip;
   }
 
-  if (floor.empty()) floor = m.contact_candidates();
   const bool calibrate = options_.calibration_pose != "none";
   if (calibrate) {
     model::ReferencePose rp;

@@ -86,6 +86,18 @@
 // propagate_chain. std::invalid_argument for a model without the two palms and arm chains, or a path out of reach.
 // Every derivative is exact (the hand touch's to the bound above) and every state is continuous with its first two
 // derivatives across every phase boundary, so strapdown of the synthesised signals reproduces the truth.
+// Foot lock (foot_lock, off by default; docs/session_truth.md, "Foot lock"): each distinct clip is replaced, before
+// anything above uses it (junction search, placements, drift, the path's pace), by the clip plus a horizontal root
+// translation d(tau) (clip time tau), applied to every segment: p += d, v += d', a += d''. On a grid of h = 1/240 s:
+//   w_l = W_z(z_l) W_v(|v_l|)  per floor landmark l (W_z: 1 below 3 cm, linear to 0 at 4 cm; W_v: 1 below
+//                               0.25 m/s, linear to 0 at 0.35 m/s; the clip's own contact rule with a soft edge)
+//   per foot f (its landmarks by name, Right* / Left*): its contact point's horizontal velocity V_f, the soft
+//                               lowest of its weighted landmarks (weights alpha_l = w_l exp(-(z_l - z_low) / 5 mm):
+//                               the heel, heel and toe while flat, the toe as it rolls), and W_f = max_l w_l
+//   u = -sum_f W_f V_f / max(1, sum_f W_f)   (single support: the stance foot; double support: both feet's mean)
+//   d' = G * u                  (a zero-phase Gaussian low-pass, sigma 30 ms: -3 dB at 4.4 Hz)
+//   d'' at the nodes by central differences of d', linear between them; d' and d by exact integration of that
+//   piecewise-linear d'' (d(0) = 0), so d, d', d'' are continuous and exact derivatives of each other (d''' steps).
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
@@ -93,6 +105,7 @@
 #include <array>
 #include <cstddef>
 #include <initializer_list>
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -139,6 +152,11 @@ struct SessionOptions {
   // calibration from body dimensions imperfect, as on real subjects.
   double declared_height_m = 0.0;
   double declared_arm_span_m = 0.0;
+  // Foot lock (docs/session_truth.md, "Foot lock"; off by default, so that every figure measured without it stays):
+  // every clip's root is translated horizontally by a smooth correction d(t) that cancels the horizontal slide of
+  // its floor landmarks in stance (the clip's own contact rule: below 3 cm, slower than 0.25 m/s), so that planted
+  // feet stay planted. The whole body moves with the root: orientations, joint angles and heights are unchanged.
+  bool foot_lock = false;
 };
 const config::Schema<SessionOptions>& session_options_schema();
 // Reads the map `node` (e.g. `session:` of a scene file) into `out`; ConfigError at file:line:key for an unknown
@@ -292,7 +310,8 @@ class SessionTruth : public KinematicSource {
   void push_phase(const std::string& label, double t0, double t1, Kind kind, int instance);
   void carry_motion(double t_s, CarryMotion& cm) const;
 
-  std::vector<const KinematicSource*> clips_;
+  std::vector<const KinematicSource*> clips_;  // with foot_lock: the foot-locked clips (owned by locked_)
+  std::vector<std::shared_ptr<const KinematicSource>> locked_;
   SessionOptions options_;
   std::optional<Path> path_;
   std::vector<SessionPhase> phases_;

@@ -110,6 +110,7 @@ nlohmann::json session_json_full(const SessionOptions& o) {
   if (o.hand_touch_s > 0.0) j["hand_touch_s"] = o.hand_touch_s;
   if (o.declared_height_m > 0.0) j["declared_height_m"] = o.declared_height_m;
   if (o.declared_arm_span_m > 0.0) j["declared_arm_span_m"] = o.declared_arm_span_m;
+  if (o.foot_lock) j["foot_lock"] = true;  // only when on: every header without it stays byte for byte
   return j;
 }
 
@@ -435,6 +436,7 @@ SimulationSummary simulate(const SimulationSpec& spec, const std::string& record
         {s.info.name, s.info.type, s.size(), s.truth_size() - std::min(s.truth_size(), s.size())});
   }
   if (spec.skate_report) summary.skate = skate_report(session, clip.floor_landmarks(), suit.rate_hz);
+  summary.foot_lock = session_options.foot_lock;
   summary.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   summary.realtime_factor = summary.wall_s > 0.0 ? t_end / summary.wall_s : 0.0;
   return summary;

@@ -71,6 +71,7 @@ struct SimulationSummary {
   std::vector<SessionPhase> phases;
   std::vector<std::string> warnings;  // the clip's recovered oddities (MotionTruth::warnings)
   SkateReport skate;                  // foot skate in contact and every clip junction (sim/session_truth.h)
+  bool foot_lock = false;             // the session's foot_lock (the command line's, or the scene's session:)
 };
 
 // Progress: called now and then with the session time done and the total (s).

@@ -2,3 +2,4 @@ kinetrack_test(sim_test SOURCES trajectory_test.cpp skeleton_mapping_test.cpp mo
   session_truth_test.cpp lowpass_test.cpp DEPS kinetrack_sim)
 kinetrack_test(simulation_test SOURCES simulation_test.cpp DEPS kinetrack_simulation)
 kinetrack_test(hand_touch_session_test SOURCES hand_touch_session_test.cpp DEPS kinetrack_simulation kinetrack_body)
+kinetrack_test(foot_lock_test SOURCES foot_lock_test.cpp DEPS kinetrack_sim)

@@ -486,6 +486,21 @@ TEST(SessionTruth, StrapdownReproducesTheTruth) {
       SessionTruth(walk(), options("tpose"), load_path_file(default_path_preset("ice_rink_oval"))));
 }
 
+// With foot_lock the correction's d'' is piecewise linear on a 1/240 s grid (its jerk steps at the nodes), so
+// Simpson's rule loses its fourth order at the nodes that fall inside a step: O(dt^2) overall, the error at 2000 Hz
+// ~1/4 of that at 1000 Hz (bounded at 1/3), and still far below what a sensor sees (1e-4 m over the session).
+TEST(SessionTruth, StrapdownReproducesAFootLockedSession) {
+  SessionOptions o = options("npose");
+  o.foot_lock = true;
+  const SessionTruth s(walk(), o, load_path_file(default_path_preset("walk_square")));
+  const StrapdownError e1 = strapdown(s, 1000.0), e2 = strapdown(s, 2000.0);
+  std::printf("foot-locked strapdown over %.2f s at 1000 / 2000 Hz: orientation %.2e / %.2e rad, position %.2e / "
+              "%.2e m\n", s.t_end_s(), e1.q, e2.q, e1.p, e2.p);
+  EXPECT_LT(e1.q, 1e-6);
+  EXPECT_LT(e1.p, 1e-4);
+  EXPECT_LT(e2.p, e1.p / 3);
+}
+
 TEST(SessionTruth, DeterministicAndReusable) {
   const Path path = load_path_file(default_path_preset("ski_slope"));
   const SessionTruth s1(walk(), options("tpose"), path), s2(walk(), options("tpose"), path);
