@@ -26,47 +26,13 @@
 
 #include <time.h>
 
+#include "bench/alloc_count.h"
 #include "engine/ahrs/ahrs.h"
 #include "engine/ahrs/ahrs_params.h"
 #include "engine/math/so3.h"
 #include "engine/time/samples.h"
 #include "io/imu_csv.h"
 
-// ---------------------------------------------------------------------------------------------------------------
-// Allocation counting (optional). Interposes malloc/calloc/realloc over glibc's (operator new alone would miss
-// Eigen, which allocates through std::malloc). Shared with eskf_bench.cpp through kt::bench::alloc_count().
-// ---------------------------------------------------------------------------------------------------------------
-#ifdef KINETRACK_BENCH_COUNT_ALLOCS
-extern "C" {
-void* __libc_malloc(size_t) noexcept;
-void* __libc_calloc(size_t, size_t) noexcept;
-void* __libc_realloc(void*, size_t) noexcept;
-}
-namespace {
-std::uint64_t g_allocs = 0;  // the benchmarks are single-threaded
-}
-extern "C" void* malloc(size_t n) noexcept {
-  ++g_allocs;
-  return __libc_malloc(n);
-}
-extern "C" void* calloc(size_t n, size_t size) noexcept {
-  ++g_allocs;
-  return __libc_calloc(n, size);
-}
-extern "C" void* realloc(void* p, size_t n) noexcept {
-  ++g_allocs;
-  return __libc_realloc(p, n);
-}
-namespace kt::bench {
-bool alloc_counting() { return true; }
-std::uint64_t alloc_count() { return g_allocs; }
-}  // namespace kt::bench
-#else
-namespace kt::bench {
-bool alloc_counting() { return false; }
-std::uint64_t alloc_count() { return 0; }
-}  // namespace kt::bench
-#endif
 
 namespace {
 

@@ -24,14 +24,11 @@
 #include <string>
 #include <vector>
 
+#include "bench/alloc_count.h"
 #include "engine/core/eskf.h"
 #include "engine/core/state.h"
 #include "engine/math/so3.h"
 
-namespace kt::bench {
-bool alloc_counting();      // ahrs_bench.cpp
-std::uint64_t alloc_count();  // ahrs_bench.cpp
-}  // namespace kt::bench
 
 namespace {
 

@@ -9,9 +9,3 @@ kinetrack_test(uwb_test SOURCES uwb_test.cpp DEPS kinetrack_aiding kinetrack_nav
 kinetrack_test(lpm_test SOURCES lpm_test.cpp DEPS kinetrack_aiding kinetrack_nav)
 kinetrack_test(insoles_test SOURCES insoles_test.cpp DEPS kinetrack_aiding kinetrack_nav)
 kinetrack_test(markers_test SOURCES markers_test.cpp DEPS kinetrack_aiding kinetrack_nav kinetrack_c3d)
-# The UWB module's cost per epoch (a Google Benchmark program, not a test; docs/aiding_scenarios.md).
-if(TARGET benchmark::benchmark)
-  add_executable(kinetrack_uwb_bench uwb_bench.cpp)
-  target_link_libraries(kinetrack_uwb_bench PRIVATE kinetrack_aiding kinetrack_nav benchmark::benchmark)
-  kinetrack_warnings(kinetrack_uwb_bench)
-endif()
