@@ -7,6 +7,7 @@
 #include <limits>
 #include <map>
 #include <stdexcept>
+#include <thread>
 
 #include "devices/transport/emulation.h"
 #include "io/recording.h"
@@ -138,6 +139,17 @@ void CanEmulator::run(const std::atomic<bool>* stop) {
 
   transport::ByteCorruptor corruptor(options_.corrupt, options_.seed);
   const transport::PlaybackPacer pacer(options_.rate_scale, events.front().t);
+  // Paced, a frame the transport refuses (its transmit queue is full) is lost, as on a real bus whose controller
+  // cannot keep up; as fast as possible (rate_scale 0), the player waits for room instead: nothing is lost then.
+  const auto send = [&](const CanFrame& f) {
+    if (transport_.send(f)) return true;
+    if (options_.rate_scale > 0.0) return false;
+    while (!(stop != nullptr && stop->load())) {
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      if (transport_.send(f)) return true;
+    }
+    return false;
+  };
   MtiCanEncodeStats enc;
   std::vector<CanFrame> frames;
   for (const Event& e : events) {
@@ -166,12 +178,12 @@ void CanEmulator::run(const std::atomic<bool>* stop) {
           err.id = CAN_ERR_PROT;
           err.len = 8;
           err.data[3] = CAN_ERR_PROT_LOC_CRC_SEQ;
-          if (transport_.send(err)) ++stats_.error_frames;
+          if (send(err)) ++stats_.error_frames;
           else ++stats_.send_failures;
         }
         continue;
       }
-      if (transport_.send(f)) ++stats_.frames;
+      if (send(f)) ++stats_.frames;
       else ++stats_.send_failures;
     }
   }

@@ -59,7 +59,8 @@ CanRecording load_can_recording(const std::string& path, const std::vector<std::
                                 bool insoles = true);
 
 struct CanEmulatorOptions {
-  double rate_scale = 1.0;    // 1 = real time, 2 = twice as fast, 0 = as fast as the transport takes frames
+  double rate_scale = 1.0;    // 1 = real time, 2 = twice as fast, 0 = as fast as the transport takes frames (the
+                              // player then waits while the transmit queue is full; paced, a refused frame is lost)
   double corrupt = 0.0;       // probability per byte on the bus (see above)
   std::uint64_t seed = 1;
   bool error_frames = false;  // send an error frame for each frame lost to corruption

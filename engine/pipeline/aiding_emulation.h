@@ -5,15 +5,17 @@
 //
 //   gnss      the gnss stream as NMEA 0183 (GGA, RMC, GST, VTG) or UBX NAV-PVT on a pty (devices/gnss/gnss_playback.h),
 //             paced by arrival time (t + latency_s) / rate_scale.
-//   uwb       a DWM1001 tag on a pty (devices/uwb/dwm1001_playback.h): it answers every dwm_loc_get with the ranges of
-//             the newest epoch whose time has come (real time: the tag has no clock, arrival is the time), an
-//             empty range list when none is new; anchors 0x1000 + the reader's index, at reader_p_G.
-//   position  a position stream (lpm_<tag>) as KTPI v1 datagrams to a UDP port (io/stream/position_input.h): sender
-//             clock = the recording's, t_send = t + latency_s, covariance diag(sigma_h^2, sigma_h^2, sigma_v^2).
-//   can       every imu stream as an Xsens MTi on CAN (mti_can.h; base IDs 0x60 i, magnetometer scaled to
-//             the MTi's a.u. by 1 / mean |m_S|) and the insole_right / insole_left streams as insoles on CAN
-//             (insole_can.h, base 0x700 / 0x710), all on one socketpair CAN "bus" in time order (SocketCAN is not in
-//             this kernel); the live side gets the other end through LiveOptions::can_open.
+//   uwb       a DWM1001 tag on a pty (devices/uwb/dwm1001_emulator.h, the emulator of `kinetrack emulate uwb`): it
+//             answers every dwm_loc_get with the ranges of the newest epoch due, in real time from the first request
+//             (the tag has no clock, arrival is the time), the last location again when none is new (as a module
+//             does; the live side drops such repeats); anchors 0x1000 + the reader's index, at reader_p_G.
+//   position  a position stream (lpm_<tag>) as KTPI v1 datagrams to a UDP port (io/stream/position_playback.h, the
+//             player of `kinetrack emulate position`): sender clock = the recording's, t_send = t + latency_s,
+//             covariance diag(sigma_h^2, sigma_h^2, sigma_v^2).
+//   can       every imu stream as an Xsens MTi on CAN and the insole streams as insoles on CAN, merged in time order on
+//             one socketpair CAN "bus" (devices/can/can_emulator.h, the emulator of `kinetrack emulate can`, with its
+//             identifiers and magnetometer scaling; SocketCAN is not in this kernel); the live side gets the other
+//             end through LiveOptions::can_open.
 // Each player runs on its own thread from start(); wait() until all have played, stop() ends them.
 #include <atomic>
 #include <chrono>

@@ -1,9 +1,11 @@
 #include "io/stream/position_playback.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <stdexcept>
+#include <thread>
 
 #include "devices/transport/emulation.h"
 #include "engine/math/frames.h"
@@ -120,6 +122,10 @@ PositionPlaybackStats play_positions(const std::vector<PositionTrack>& tracks, s
     if (changed > 0) ++st.corrupted;
     st.corrupted_bytes += changed;
     st.bytes += bytes.size();
+    // As fast as possible, a burst must not overrun the receiver's socket buffer (Linux: 212 KB by default, each
+    // datagram charged about 1 KB of it): UDP would drop the rest silently. A 1 ms pause per 16 datagrams keeps a
+    // loopback receiver ahead (16 000 fixes per second at most).
+    if (o.rate_scale <= 0.0 && st.datagrams % 16 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   return st;
 }

@@ -42,7 +42,8 @@ std::vector<PositionTrack> read_position_tracks(const std::string& path, const s
                                                 bool markers = false);
 
 struct PositionPlaybackOptions {
-  double rate_scale = 1.0;     // 1 = real time, 0 = as fast as possible
+  double rate_scale = 1.0;     // 1 = real time, 0 = as fast as possible (a 1 ms pause per 16 datagrams: a receiver
+                               // socket buffer is not overrun)
   double corrupt = 0.0;        // probability per byte (transport::ByteCorruptor semantics, applied after the CRC)
   std::uint64_t seed = 1;
   std::uint32_t source_id = 1;
