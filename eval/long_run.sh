@@ -6,12 +6,13 @@
 #   eval/long_run.sh steel   OUT_DIR   # 3 clips on the steel floor (sim/scenes/steel_floor.yaml)
 #   eval/long_run.sh nomag   OUT_DIR   # 10 minutes of the chain, processed with the magnetometers off
 #
-# KINETRACK: the CLI (default build-simlong/apps/kinetrack); MOCAP: the CMU clips (default ../shared/data/mocap).
-# process writes its CSV files too (2.7 GB for the 30-minute chain): allow for it, or stop it once results.ktr is
-# written (it is written first) and run the evaluate and window steps by hand.
+# KINETRACK: the CLI (default build/apps/kinetrack); MOCAP: the CMU clips (default ../shared/data/mocap);
+# PROCESS_ARGS: more `kinetrack process` options (e.g. "--covariance per_sensor" to compare filters). process runs
+# with --no-csv (the CSV files of the 30-minute chain are 2.7 GB): results.ktr, summary.json and calibration.txt.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-K="${KINETRACK:-$here/build-simlong/apps/kinetrack}"
+K="${KINETRACK:-$here/build/apps/kinetrack}"
+read -r -a extra <<< "${PROCESS_ARGS:-}"
 M="${MOCAP:-$here/../shared/data/mocap}"
 mode="${1:?usage: long_run.sh chain|steel|nomag OUT_DIR}"
 out="${2:?usage: long_run.sh chain|steel|nomag OUT_DIR}"
@@ -33,9 +34,11 @@ run() {  # name, scene, duration (0: off), process config ("" none)
     -o "$out/$name.ktr" --created "$created" --progress off --json > "$out/${name}_simulate.json"
   t1=$(date +%s.%N)
   if [ -n "$cfg" ]; then
-    "$K" process "$out/$name.ktr" -o "$out/${name}_out" --declination 3 --config "$cfg" -q > "$out/${name}_process.txt" 2>&1
+    "$K" process "$out/$name.ktr" -o "$out/${name}_out" --declination 3 --no-csv --config "$cfg" -q "${extra[@]}" \
+      > "$out/${name}_process.txt" 2>&1
   else
-    "$K" process "$out/$name.ktr" -o "$out/${name}_out" --declination 3 -q > "$out/${name}_process.txt" 2>&1
+    "$K" process "$out/$name.ktr" -o "$out/${name}_out" --declination 3 --no-csv -q "${extra[@]}" \
+      > "$out/${name}_process.txt" 2>&1
   fi
   t2=$(date +%s.%N)
   "$K" evaluate body --truth "$out/${name}_truth.ktr" --est "$out/${name}_out/results.ktr" \
