@@ -24,6 +24,7 @@
 #include "io/recording.h"
 #include "tests/engine/body/lap_speed.h"
 #include "tests/testing/human23.h"
+#include "tests/testing/standing_start.h"
 #include "tests/testing/jacobian_checker.h"
 #include "tests/testing/temp_dir_test.h"
 
@@ -34,22 +35,6 @@ using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
-
-// The reference pose of human23 at heading 0: every segment frame aligned with G, q_GS = q_BS (q_GB = I).
-TrackerStart standing_start(const model::SkeletonModel& m) {
-  TrackerStart s;
-  s.alignments = nominal_alignments(m, test::sensor_set_sites(m, "full_body"));
-  const model::ReferencePose rp = model::reference_pose(m, 0.0);
-  model::PoseData pose(m);
-  model::forward_kinematics(m, rp.p_G_root, rp.q_parent_child, pose);
-  for (const SensorAlignment& a : s.alignments) {
-    s.q_GS.push_back(pose.q_GB[a.segment.slot()] * a.q_BS);
-    s.p_G.push_back(pose.p_G[a.segment.slot()] + pose.q_GB[a.segment.slot()] * a.r_B);
-    s.gyr_bias_S.push_back(Vector3d::Zero());
-  }
-  s.magnetometer = true;  // heading known (no field samples are given: no heading updates)
-  return s;
-}
 
 // A body filter with a random state (orientations, positions, velocities, biases) on the full-body layout.
 struct RandomBody {
@@ -191,7 +176,7 @@ std::vector<FrameSample> still_samples(const TrackerStart& start) {
 // its model says (q T^3 / 3 for a white acceleration error of density q^1/2 over T).
 TEST(BodyFilterCommonTranslation, AbsoluteUncertaintyGrowsWithoutContacts) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   const double rate = 60.0, T = 10.0;
   double var_with = 0.0, var_without = 0.0;
@@ -221,7 +206,7 @@ TEST(BodyFilterCommonTranslation, AbsoluteUncertaintyGrowsWithoutContacts) {
 // the glide alone; floor contacts (zero velocity, pinned) stop it.
 TEST(BodyFilterContacts, SlidingContactsKeepTheHorizontalVelocity) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   const std::vector<FrameSample> samples = still_samples(start);  // no acceleration: a steady glide
   for (const bool sliding : {true, false}) {
@@ -267,7 +252,7 @@ TEST(BodyFilterContacts, SlidingContactsKeepTheHorizontalVelocity) {
 // mean position and velocity; the others are untouched and everything stays finite.
 TEST(BodyFilterRecovery, NonFiniteSensorIsRestartedFromItsNeighbours) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   for (const double common : {0.0, 0.1}) {
     BodyFilterParams p;
@@ -327,7 +312,7 @@ std::unique_ptr<BodyFilter> planted_run(const BodyLayout& layout, const TrackerS
 // the contacts' common velocity is removed at once (one reset) and the pelvis is still within the contact noise.
 TEST(BodyFilterGuard, CommonVelocityErrorIsRemovedAtTheContacts) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   const std::vector<Vector3d> v0(start.q_GS.size(), Vector3d(0.0, 0.5, 0.0));
   const int pelvis = layout.sensor_on(*m.find_segment("Pelvis"));
@@ -362,7 +347,7 @@ TEST(BodyFilterGuard, CommonVelocityErrorIsRemovedAtTheContacts) {
 // same correction to 0.01 m/s (the gain is the same; the local updates leave the covariance larger).
 TEST(BodyFilterGuard, DenseCovarianceCorrectsTheCommonVelocityAtTheContacts) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   const std::vector<Vector3d> v0(start.q_GS.size(), Vector3d(0.0, 0.5, 0.0));
   const int pelvis = layout.sensor_on(*m.find_segment("Pelvis"));
@@ -396,7 +381,7 @@ TEST(BodyFilterGuard, DenseCovarianceCorrectsTheCommonVelocityAtTheContacts) {
 // Contacts that disagree (one heel's sensor moving one way, the other's the other way) are no common error: no reset.
 TEST(BodyFilterGuard, DisagreeingContactsAreNoCommonError) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   std::vector<Vector3d> v0(start.q_GS.size(), Vector3d::Zero());
   v0[static_cast<std::size_t>(layout.sensor_on(*m.find_segment("RightFoot")))] = Vector3d(0.6, 0.0, 0.0);
@@ -412,7 +397,7 @@ TEST(BodyFilterGuard, DisagreeingContactsAreNoCommonError) {
 // position and velocity) within the step, counted; a whole body at 40 m/s is stopped (velocity reset to zero).
 TEST(BodyFilterGuard, RunawaySensorsAndBodyAreRestarted) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const BodyLayout layout(m, start.alignments);
   BodyFilterParams p;
   p.use_magnetometer = false;
@@ -471,7 +456,7 @@ struct GnssRun {
 
 GnssRun run_standing_with_gnss(double latency_s, double seconds, const Vector3d& offset) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   aiding::Registry registry = aiding::Registry::with_builtins();
   aiding::AidingSet set(registry);
   const std::string yaml = "- type: gnss\n  segment: Head\n  landmark: HeadTop\n  latency_s: " +
@@ -546,7 +531,7 @@ TEST(BodyTrackerAiding, DelayedFixGivesTheStateOfTheFixWithoutDelay) {
   }
   // And the fixes did move the body towards them. A standing body has its feet pinned at their touch-down points
   // (3 cm), so 0.3 m fixes move it slowly: 3.5 cm of the 0.54 m offset after 2 s (measured); the guard is a third.
-  const Vector3d moved = now.sensors[0].p_G - standing_start(test::human23()).p_G[0];
+  const Vector3d moved = now.sensors[0].p_G - test::standing_start(test::human23()).p_G[0];
   EXPECT_GT(moved.dot(offset.normalized()), 0.012);
 }
 
@@ -559,7 +544,7 @@ struct GlitchRun {
 };
 GlitchRun run_glitch(bool glitch) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   aiding::Registry registry = aiding::Registry::with_builtins();
   aiding::AidingSet set(registry);
   set.load(YAML::Load("- type: gnss\n  segment: Head\n  landmark: HeadTop\n  accuracy: config\n"
@@ -635,7 +620,7 @@ TEST(BodyTrackerAiding, TenMetreGlitchIsRejectedWithoutAJump) {
 
 TEST(BodyTrackerAiding, SampleOlderThanTheWindowIsCountedNotApplied) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   aiding::Registry registry = aiding::Registry::with_builtins();
   aiding::AidingSet set(registry);
   set.load(YAML::Load("- type: gnss\n  latency_s: 0.05\n  accuracy: config\n"), "test.yaml");
@@ -748,7 +733,7 @@ class BodyAnchor : public test::TempDirTest {};
 // exactly: one function.
 TEST_F(BodyAnchor, LocalPositionFixesPlaceTheMount) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const aiding::MountSpec spec{"Head", "HeadTop", Vector3d::Zero()};
   const Vector3d offset(12.0, -7.5, 0.3);  // where the subject really stands, relative to the start
   std::mt19937 rng(17);
@@ -837,7 +822,7 @@ struct UwbCase {
 
 TEST_F(BodyAnchor, UwbRangesFromPerReaderStreamsAreMergedAnchoredAndApplied) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing_start(m);
+  const TrackerStart start = test::standing_start(m);
   const aiding::MountSpec spec{"T8", "T8", Vector3d(-0.02, 0.0, 0.0)};
   const Vector3d offset(4.3, -2.1, 0.05);
   Vector3d truth;

@@ -14,6 +14,7 @@
 #include "engine/body/body_aiding_host.h"
 #include "engine/body/body_tracker.h"
 #include "tests/testing/human23.h"
+#include "tests/testing/standing_start.h"
 
 namespace kt::body {
 namespace {
@@ -22,22 +23,6 @@ using Eigen::Vector3d;
 
 constexpr double kRateHz = 60.0;
 constexpr double kInsoleHz = 100.0;
-
-// The reference pose of human23 at heading 0 with the full suit, at rest (q_GB = I).
-TrackerStart standing(const model::SkeletonModel& m) {
-  TrackerStart s;
-  s.alignments = nominal_alignments(m, test::sensor_set_sites(m, "full_body"));
-  const model::ReferencePose rp = model::reference_pose(m, 0.0);
-  model::PoseData pose(m);
-  model::forward_kinematics(m, rp.p_G_root, rp.q_parent_child, pose);
-  for (const SensorAlignment& a : s.alignments) {
-    s.q_GS.push_back(pose.q_GB[a.segment.slot()] * a.q_BS);
-    s.p_G.push_back(pose.p_G[a.segment.slot()] + pose.q_GB[a.segment.slot()] * a.r_B);
-    s.gyr_bias_S.push_back(Vector3d::Zero());
-  }
-  s.magnetometer = true;
-  return s;
-}
 
 aiding::StreamDescription insole_stream(const std::string& foot) {
   aiding::StreamDescription d;
@@ -77,7 +62,7 @@ struct ForceRun {
 // arrival (validity + latency_s).
 ForceRun run(double latency_s) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing(m);
+  const TrackerStart start = test::standing_start(m);
   aiding::Registry registry = aiding::Registry::with_builtins();
   aiding::AidingSet set(registry);
   set.load(YAML::Load("- type: insoles\n  name: insole_right\n  segment: RightFoot\n  zero_velocity: false\n"
@@ -169,7 +154,7 @@ TEST(ContactForce, LateReportsReplayToTheInOrderContacts) {
 // With contact_evidence: false the module reports nothing and the detector decides from the kinematics alone.
 TEST(ContactForce, ContactEvidenceOffReportsNothing) {
   const model::SkeletonModel& m = test::human23();
-  const TrackerStart start = standing(m);
+  const TrackerStart start = test::standing_start(m);
   aiding::Registry registry = aiding::Registry::with_builtins();
   aiding::AidingSet set(registry);
   set.load(YAML::Load("- type: insoles\n  segment: RightFoot\n  stream: insole_right\n  contact_evidence: false\n"),
