@@ -3,10 +3,8 @@
 #   kinetrack process ski.ktr -o out --declination 3 --config examples/scenarios/skier_no_mag_body.yaml \
 #       --aiding examples/scenarios/skier_gnss_baro.yaml -q
 body:
-  # Validated with the per-sensor covariance and its common states at 60 Hz (before the dense default of
-  # 2026-12-13, docs/body_engine.md "The common-mode errors"): kept so until re-measured with the dense one.
-  covariance: per_sensor
-  correction_rate_hz: 60
+  # The default dense covariance: measured 2026-12-13 against the per-sensor one at 60 Hz (docs/aiding_scenarios.md,
+  # "Skier", the table "With the dense covariance") better on every figure.
   use_magnetometer: false     # heading from the GNSS motion (issue 5: <= 2 deg within 10 s of motion)
   # Per-sensor accelerometer error: the default (0.01, walking with contacts every step) is too confident for a
   # skier at 15 m/s in 0.75 g turns with ski chatter: the unmodelled accelerometer bias, scale and axis errors under
