@@ -8,18 +8,14 @@
 #include <vector>
 
 #include "sim/session_truth.h"
+#include "tests/testing/bundled_walk.h"
 
 namespace kt::sim {
 namespace {
 
 using Eigen::Vector3d;
-const std::string kWalk = std::string(KINETRACK_SOURCE_DIR) + "/data/mocap/cmu_02_01_walk.bvh";
-
-const MotionTruth& walk() {
-  static const MotionTruth t =
-      MotionTruth::from_file(kWalk, load_skeleton_mapping(default_mapping_path("cmu_to_human23")));
-  return t;
-}
+const std::string& kWalk = test::bundled_walk_path();
+const MotionTruth& walk() { return test::bundled_walk_truth(); }
 
 // The clip alone: no calibration pose, no ramp, so that the session plays the clip at its own clock and is not
 // placed (instance 0): without foot_lock, evaluate() returns the clip's own states.

@@ -17,6 +17,7 @@
 #include "sim/session_truth.h"
 #include "sim/simulation.h"
 #include "tests/testing/temp_dir_test.h"
+#include "tests/testing/bundled_walk.h"
 
 namespace kt::sim {
 namespace {
@@ -25,13 +26,8 @@ using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
 constexpr double kDeg = M_PI / 180.0;
-const std::string kWalk = std::string(KINETRACK_SOURCE_DIR) + "/data/mocap/cmu_02_01_walk.bvh";
-
-const MotionTruth& walk() {
-  static const MotionTruth t =
-      MotionTruth::from_file(kWalk, load_skeleton_mapping(default_mapping_path("cmu_to_human23")));
-  return t;
-}
+const std::string& kWalk = test::bundled_walk_path();
+const MotionTruth& walk() { return test::bundled_walk_truth(); }
 
 SessionOptions touch_options(double hand_touch_s) {
   SessionOptions o;

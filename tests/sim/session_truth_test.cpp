@@ -16,6 +16,7 @@
 #include "config/config.h"
 #include "engine/math/so3.h"
 #include "tests/testing/rk4.h"
+#include "tests/testing/bundled_walk.h"
 
 namespace kt::sim {
 namespace {
@@ -23,13 +24,8 @@ namespace {
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-const std::string kWalk = std::string(KINETRACK_SOURCE_DIR) + "/data/mocap/cmu_02_01_walk.bvh";
-
-const MotionTruth& walk() {
-  static const MotionTruth t =
-      MotionTruth::from_file(kWalk, load_skeleton_mapping(default_mapping_path("cmu_to_human23")));
-  return t;
-}
+const std::string& kWalk = test::bundled_walk_path();
+const MotionTruth& walk() { return test::bundled_walk_truth(); }
 
 // A synthetic clip on a model (by default the walk's, so that it chains with the walk): the body in its reference
 // pose, turning, drifting and bobbing, every segment rocking about its own axis n_i:
