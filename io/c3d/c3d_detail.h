@@ -19,6 +19,7 @@ inline constexpr int kProcessorBase = 83;           // parameter header byte 4 =
 inline constexpr std::uint16_t kEventKey = 0x3039;  // 12345: header words 148 and 150
 inline constexpr int kMaxHeaderEvents = 18;
 inline constexpr int kLabelsPerParameter = 255;     // LABELS, LABELS2, ...
+inline constexpr long kMaxCount = 65535;            // points, analog values per frame: 16-bit header words
 
 // Byte offsets (0-based) of header words (1-based in the spec): word w starts at 2 (w - 1).
 constexpr std::size_t word(int w) { return static_cast<std::size_t>(w - 1) * 2; }

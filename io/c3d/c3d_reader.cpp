@@ -220,6 +220,9 @@ class Reader {
     if (const C3dParameter* used = param("POINT", "USED")) {
       points = unsigned_value(*used);
       if (points < 0) fail(parameter_offset_, "POINT:USED is not a number");
+      if (points > kMaxCount) {
+        fail(parameter_offset_, fmt::format("POINT:USED {} is more than a C3D file can count ({})", points, kMaxCount));
+      }
       if (points != header_points) {
         warn(fmt::format("header word 2 says {} points, POINT:USED {}: using POINT:USED", header_points, points));
       }
@@ -313,6 +316,10 @@ class Reader {
     if (const C3dParameter* used = param("ANALOG", "USED")) {
       channels = unsigned_value(*used);
       if (channels < 0) fail(parameter_offset_, "ANALOG:USED is not a number");
+      if (channels > kMaxCount) {
+        fail(parameter_offset_,
+             fmt::format("ANALOG:USED {} is more than a C3D file can count ({})", channels, kMaxCount));
+      }
     } else if (header_values > 0) {
       channels = header_values / spf;
       warn(fmt::format("no ANALOG:USED parameter: {} channels from header words 3 and 10", channels));

@@ -185,7 +185,7 @@ C3dWriter::C3dWriter(const std::string& path, const C3dFile& layout, int frames,
         (!layout.analog_units.empty() && layout.analog_units.size() != layout.analog_labels.size())) {
       throw std::invalid_argument("C3D writer: analog descriptions/units and labels differ in count");
     }
-    if (w.points > 65535 || static_cast<long>(w.channels) * w.samples_per_frame > 65535) {
+    if (w.points > kMaxCount || static_cast<long>(w.channels) * w.samples_per_frame > kMaxCount) {
       throw std::invalid_argument("C3D writer: more than 65535 points or analog values per frame");
     }
     if (options.point_scale < 0 || !std::isfinite(options.point_scale)) {

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # A short libFuzzer run of one byte-level parser, as a CTest (the suite builds with g++; libFuzzer needs clang, so
 # the harness is compiled here with clang++, outside CMake).
-# Usage: run_fuzz.sh REPO BUILD_DIR NAME SECONDS CORPUS_DIR HARNESS.cpp [SOURCE.cpp ...] [-- EXTRA_FLAGS ...]
+# Usage: run_fuzz.sh REPO BUILD_DIR NAME RUNS CORPUS_DIR HARNESS.cpp [SOURCE.cpp ...] [-- EXTRA_FLAGS ...]
 #   Compiles HARNESS + SOURCES with -fsanitize=fuzzer,address,undefined into BUILD_DIR/fuzz/NAME (cached while the
-#   inputs are unchanged), copies the seed corpus to a scratch folder and runs for SECONDS. A crash, a sanitizer
-#   report or a leak fails the test (libFuzzer exits non-zero and prints the reproducer).
+#   inputs are unchanged), copies the seed corpus to a scratch folder and tries RUNS inputs with a fixed seed: a count,
+#   not a duration, so that every machine tries the same inputs (a time limit made the run depend on the machine's
+#   speed). A crash, a sanitizer report, an allocation past the memory limit or a leak fails the test (libFuzzer
+#   exits non-zero and prints the reproducer); 120 s is a safety cap only.
 #   Exit 77 (CTest skip) when clang++ with libFuzzer is not installed (scripts/deps.sh test installs it).
 set -euo pipefail
-repo=$1 build=$2 name=$3 seconds=$4 corpus=$5 harness=$6
+repo=$1 build=$2 name=$3 runs=$4 corpus=$5 harness=$6
 shift 6
 sources=()
 extra=()
@@ -34,8 +36,16 @@ if [ ! -x "$bin" ] || [ "$(cat "$bin.stamp" 2>/dev/null)" != "$stamp" ]; then
   echo "$stamp" > "$bin.stamp"
 fi
 work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+trap 'rm -rf "$work" "$work.log"' EXIT
 [ -d "$corpus" ] && cp -r "$corpus/." "$work/"
-echo "==> fuzz $name: ${seconds}s from $(ls "$work" | wc -l) seed inputs"
-# Fixed seed: the same run every time (deterministic test); -max_len bounds one input.
-"$bin" -seed=1 -error_exitcode=1 -timeout_exitcode=1 -max_total_time="$seconds" -max_len=4096 -print_final_stats=1 -artifact_prefix="$out/$name-" "$work" 2>&1 | tail -15
+echo "==> fuzz $name: $runs inputs from $(ls "$work" | wc -l) seed inputs"
+# Fixed seed and run count: the same inputs every time (deterministic test); -max_len bounds one input.
+log="$work.log"
+rc=0
+"$bin" -seed=1 -runs="$runs" -error_exitcode=1 -timeout_exitcode=1 -max_total_time=120 -max_len=4096 \
+  -print_final_stats=1 -artifact_prefix="$out/$name-" "$work" >"$log" 2>&1 || rc=$?
+# The first report (what went wrong, with the top of its stack) and the final statistics.
+grep -m1 -A8 "ERROR: \|runtime error" "$log" || true
+tail -8 "$log"
+rm -f "$log"
+exit $rc

@@ -3,7 +3,7 @@ kinetrack_test(xbus_driver_test SOURCES xbus_driver_test.cpp DEPS kinetrack_xbus
 
 # libFuzzer run of the Xbus decoder and MTData2 parser (tests/fuzz/README.md).
 add_test(NAME fuzz.xbus COMMAND bash ${PROJECT_SOURCE_DIR}/tests/fuzz/run_fuzz.sh ${PROJECT_SOURCE_DIR}
-         ${PROJECT_BINARY_DIR} xbus 9 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_xbus
+         ${PROJECT_BINARY_DIR} xbus 150000 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_xbus
          ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_xbus.cpp ${PROJECT_SOURCE_DIR}/devices/xbus/xbus_codec.cpp)
 set_tests_properties(fuzz.xbus PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 

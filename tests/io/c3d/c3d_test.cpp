@@ -454,6 +454,25 @@ TEST_F(C3dTest, MalformedFilesNameTheByteOffset) {
   EXPECT_NE(r.warnings.back().find("truncated"), std::string::npos);
 }
 
+// A fuzzer-found file (kept in the seed corpus) whose POINT:USED is the float 662700160: the reader once resized the
+// label list to that count (24 GB). Counts beyond the 16-bit header words are a format error naming the parameter.
+TEST_F(C3dTest, AbsurdPointCountIsAnErrorNotAnAllocation) {
+  const std::string file =
+      std::string(KINETRACK_SOURCE_DIR) + "/tests/io/c3d/corpus_c3d/regress-point-used-662700160.c3d";
+  for (const bool tolerant : {false, true}) {
+    C3dReadOptions o;
+    o.allow_truncated_data = tolerant;
+    try {
+      read_c3d(file, o);
+      ADD_FAILURE() << "no error";
+    } catch (const C3dFormatError& e) {
+      EXPECT_NE(std::string(e.what()).find("POINT:USED 662700160 is more than a C3D file can count"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+}
+
 TEST_F(C3dTest, WriterRejectsBadInput) {
   C3dFile f = small_file();
   f.point_rate_hz = 0;

@@ -12,7 +12,7 @@ set_tests_properties(mvnx_xmllint PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 # libFuzzer run of the MVNX reader (tests/fuzz/README.md): the harness and io/mvnx/mvnx.cpp are instrumented, the
 # model/io libraries it needs link from the build.
 add_test(NAME fuzz.mvnx COMMAND bash ${PROJECT_SOURCE_DIR}/tests/fuzz/run_fuzz.sh ${PROJECT_SOURCE_DIR}
-         ${PROJECT_BINARY_DIR} mvnx 10 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_mvnx
+         ${PROJECT_BINARY_DIR} mvnx 60000 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_mvnx
          ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mvnx.cpp ${PROJECT_SOURCE_DIR}/io/mvnx/mvnx.cpp ${PROJECT_SOURCE_DIR}/io/csv.cpp
          -- $<TARGET_FILE:kinetrack_io> $<TARGET_FILE:kinetrack_models> $<TARGET_FILE:kinetrack_config>
          $<TARGET_FILE:kinetrack_time> -lpugixml -lfmt -lyaml-cpp -lz)

@@ -14,11 +14,11 @@ endif()
 
 # libFuzzer harnesses (tests/fuzz/README.md): 10 s each from the seed corpora.
 add_test(NAME fuzz.mxtp COMMAND bash ${PROJECT_SOURCE_DIR}/tests/fuzz/run_fuzz.sh ${PROJECT_SOURCE_DIR}
-         ${PROJECT_BINARY_DIR} mxtp 9 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_mxtp
+         ${PROJECT_BINARY_DIR} mxtp 60000 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_mxtp
          ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mxtp.cpp ${PROJECT_SOURCE_DIR}/io/stream/mxtp.cpp)
 set_tests_properties(fuzz.mxtp PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 add_test(NAME fuzz.position_input COMMAND bash ${PROJECT_SOURCE_DIR}/tests/fuzz/run_fuzz.sh ${PROJECT_SOURCE_DIR}
-         ${PROJECT_BINARY_DIR} position_input 9 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_position_input
+         ${PROJECT_BINARY_DIR} position_input 400000 ${CMAKE_CURRENT_SOURCE_DIR}/corpus_position_input
          ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_position_input.cpp ${PROJECT_SOURCE_DIR}/io/stream/position_input.cpp
          ${PROJECT_SOURCE_DIR}/engine/math/frames.cpp ${PROJECT_SOURCE_DIR}/engine/math/so3.cpp -- -lz)
 set_tests_properties(fuzz.position_input PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
