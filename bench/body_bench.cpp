@@ -141,11 +141,18 @@ const Workload& workload(const std::string& preset) {
 
 // The covariance modes compared in one run (docs/performance.md): "" the default; "per_sensor"; "dense" with its
 // defaults (local magnetometer updates, thresholded resets); "dense_full" the dense reference of before (every
-// update over the whole covariance, every orientation reset); a suffix "@HZ" sets the correction rate.
+// update over the whole covariance, every orientation reset); a suffix "@HZ" sets the correction rate, then
+// "/gHZ" the gravity rate and "/lHZ" the link rate (BodyFilterParams::gravity_rate_hz, link_rate_hz).
 kt::body::TrackerOptions tracker_options(const std::string& mode = "") {
   kt::body::TrackerOptions o;
   o.declination_deg = 3.0;
   std::string name = mode;
+  for (auto slash = name.rfind('/'); slash != std::string::npos; slash = name.rfind('/')) {
+    const std::string opt = name.substr(slash + 1);
+    if (opt.size() > 1 && opt[0] == 'g') o.filter.gravity_rate_hz = std::stod(opt.substr(1));
+    if (opt.size() > 1 && opt[0] == 'l') o.filter.link_rate_hz = std::stod(opt.substr(1));
+    name = name.substr(0, slash);
+  }
   if (const auto at = name.find('@'); at != std::string::npos) {
     o.filter.correction_rate_hz = std::stod(name.substr(at + 1));
     name = name.substr(0, at);
@@ -254,6 +261,14 @@ BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_dense_60hz, std::string("full_bod
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_dense_full_60hz, std::string("full_body_mtx"),
                   std::string("dense_full@60"))
+    ->Unit(benchmark::kMillisecond);
+// The link and gravity rates (BodyFilterParams::link_rate_hz, gravity_rate_hz) and a slower correction rate.
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_gravity10, std::string("full_body_mtx"), std::string("dense/g10"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_gravity10_links15, std::string("full_body_mtx"),
+                  std::string("dense/g10/l15"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_BodyTracker, full_body_17_dense_20hz, std::string("full_body_mtx"), std::string("dense@20"))
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -29,6 +29,12 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
                {0.0, 1.0})
           .add("correction_rate_hz", &P::correction_rate_hz, "Hz", "joint, contact and heading corrections",
                {1.0, 2000.0})
+          .add("link_rate_hz", &P::link_rate_hz, "Hz",
+               "joint links, round-robin at this rate with the same information per second (0: correction rate)",
+               {0.0, 2000.0})
+          .add("gravity_rate_hz", &P::gravity_rate_hz, "Hz",
+               "gravity updates, round-robin at this rate with the same information per second (0: correction rate)",
+               {0.0, 2000.0})
           .add("laxity_scale", &P::laxity_scale, "1", "multiplies every joint's position_sigma", {0.01, 100.0})
           .add("sensor_position_sigma", &P::sensor_position_sigma, "m",
                "per link end: soft tissue, lever-arm error and position drift of a sensor (added to every link)",
@@ -59,6 +65,8 @@ const config::Schema<BodyFilterParams>& body_filter_schema() {
           .add("dense_reset_min_angle", &P::dense_reset_min_angle, "rad",
                "dense: SO(3) reset of the unmeasured orientations only beyond this correction (0: always)",
                {0.0, 0.1})
+          .add("deferred_downdates", &P::deferred_downdates,
+               "dense: one rank-k covariance downdate per correction for the links, rotations, gravity and contacts")
           .add("init_orientation_sigma", &P::init_orientation_sigma, "rad", "initial orientation uncertainty",
                {1e-6, 3.2})
           .add("init_position_sigma", &P::init_position_sigma, "m", "initial position uncertainty", {1e-6, 100.0})
@@ -232,6 +240,11 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
     throw std::invalid_argument(fmt::format("BodyFilter: frame rate {} Hz must be positive", rate_hz));
   }
   frames_per_correction_ = std::max(1, static_cast<int>(std::lround(rate_hz / params_.correction_rate_hz)));
+  const auto every = [&](double r) {
+    return r > 0.0 ? std::max(1, static_cast<int>(std::lround(params_.correction_rate_hz / r))) : 1;
+  };
+  links_every_ = every(params_.link_rate_hz);
+  gravity_every_ = every(params_.gravity_rate_hz);
   const int n = layout.sensor_count();
   acc_.assign(static_cast<std::size_t>(n), Accumulator{});
   estimates_.assign(static_cast<std::size_t>(n), SensorEstimate{});
@@ -256,7 +269,7 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
   ch_contact_h_ = filter_.add_channel("contact_height", 1, cg);
   ch_contact_vz_ = filter_.add_channel("contact_vertical_velocity", 1, cg);
   ch_heading_ = filter_.add_channel("heading", 1, params_.heading_gate_probability);
-  ch_gravity_ = filter_.add_channel("gravity", 3, 0.0);
+  ch_gravity_ = filter_.add_channel("gravity", 2, 0.0);
   ch_hinge_ = filter_.add_channel("joint_hinge", 1, params_.hinge_gate_probability);
   ch_rom_ = filter_.add_channel("joint_range", 1, params_.rom_gate_probability);
   const model::SkeletonModel& m = layout.model();
@@ -706,10 +719,18 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
   }
   filter_.predict(transition_);
   for (Accumulator& a : acc_) a = Accumulator{};
+  // Links, joint rotations, gravity and contacts: their covariance downdates are applied at once, before the
+  // headings (eskf::Filter::begin_deferred; exact, and ~3x cheaper than one rank-3 downdate of P per link).
+  if (params_.deferred_downdates) filter_.begin_deferred();
 
   // Joint links.
   const model::SkeletonModel& m = layout_->model();
-  for (const SensorLink& link : layout_->links()) {
+  const auto due = [&](std::size_t k, int every) {  // round-robin: item k's turn at this correction
+    return every <= 1 || static_cast<int>((counters_.corrections + k) % static_cast<std::uint64_t>(every)) == 0;
+  };
+  for (std::size_t li = 0; li < layout_->links().size(); ++li) {
+    if (!due(li, links_every_)) continue;
+    const SensorLink& link = layout_->links()[li];
     double var = 0.0;
     double unsensored_m = 0.0;  // the path's length through unsensored segments
     for (std::size_t k = 0; k < link.joints.size(); ++k) {
@@ -719,6 +740,7 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     }
     var += std::pow(params_.chain_sigma_per_m * unsensored_m, 2);
     var += 2.0 * params_.sensor_position_sigma * params_.sensor_position_sigma;
+    var /= links_every_;
     const eskf::Measurement<3> meas = link_measurement(*layout_, link, filter_.state(), blocks_, std::sqrt(var));
     if (filter_.update(ch_link_, meas).accepted()) ++counters_.link_updates;
     else ++counters_.link_rejected;
@@ -754,13 +776,16 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
           // C h = f (in S): R_SG_new = C R_SG, q_GS_new = q_GS C^T.
           const Quaterniond C = Quaterniond::FromTwoVectors(h, f);
           filter_.state().set_quat(b.q, (filter_.state().quat(b.q) * C.conjugate()).normalized());
+          filter_.flush_deferred();
           reset_sensor_uncertainty(i);
           su = Suspicion{};
           ++counters_.tilt_reacquisitions;
           continue;
         }
       }
-      const eskf::Measurement<3> meas = gravity_measurement(filter_.state(), b.q, f_lp_S, f_e_G, params_.gravity_sigma);
+      if (!due(static_cast<std::size_t>(i), gravity_every_)) continue;
+      const eskf::Measurement<2> meas = gravity_measurement(filter_.state(), b.q, f_lp_S, f_e_G,
+                                                            params_.gravity_sigma / std::sqrt(gravity_every_));
       if (filter_.update(ch_gravity_, meas).accepted()) ++counters_.gravity_updates;
       else ++counters_.gravity_rejected;
     }
@@ -801,6 +826,7 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
         // Sustained: remove the low-passed mean (the contacts' current velocity is already pulled towards zero on
         // the feet's own sensors by the contact updates, while the rest of the body keeps the error: measured, the
         // current mean removed less and tracked worse on the 70 s chain and the jumps).
+        filter_.flush_deferred();
         eskf::State& st = filter_.state();
         const Vector3d common = contact_v_lp_;
         const double var = common.squaredNorm();
@@ -868,6 +894,8 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     if (ok) ++counters_.contact_updates;
     else ++counters_.contact_rejected;
   }
+
+  filter_.end_deferred();
 
   // Heading.
   if (!params_.use_magnetometer) return;

@@ -60,6 +60,15 @@ struct BodyFilterParams {
   double gyr_bias_random_walk = 2e-4;   // rad/s/sqrt(s)
   double correction_rate_hz = 30.0;     // Hz, joint, contact and heading corrections (<= the frame rate); 30 was as
                                         // accurate as 60 with the dense covariance on the 14 clips, at half the cost
+  // Hz, at most correction_rate_hz: the joint links and the gravity updates may run slower than the corrections (the
+  // contacts and headings run at every one). Each is applied round-robin (link k or sensor k at every
+  // correction_rate / rate-th correction, in turn) with its variance times rate / correction_rate, so that its
+  // information per second is the same; every dense update costs O(N^2) per row, and these were 80 % of the rows.
+  // 15 and 15 (half the rows) were as accurate or better on the 13 clips (median sensored 0.869 -> 0.854 deg, drift
+  // 2.90 -> 2.29 %, docs/body_engine.md); gravity at 10 Hz cost 1.5 deg on the uneven-terrain clip. 0: the
+  // correction rate.
+  double link_rate_hz = 15.0;
+  double gravity_rate_hz = 15.0;
   double laxity_scale = 1.0;            // multiplies each joint's position_sigma (model YAML)
   // m, per link end: how well a sensor's position state knows where its segment's joints are, beyond the joint's
   // own laxity: skin and soft-tissue motion, the mounting lever arm's error, and the position state's own drift
@@ -107,6 +116,9 @@ struct BodyFilterParams {
   // rad: the SO(3) reset of the orientations a dense update does not measure only beyond this correction
   // (eskf::Filter::set_reset_min_angle; 0: always).
   double dense_reset_min_angle = 1e-3;
+  // Dense covariance only: the links', joint rotations', gravity and contact updates of one correction downdate the
+  // covariance once, by the rank-k product of their gains (eskf::Filter::begin_deferred): exact up to rounding.
+  bool deferred_downdates = true;
   // Initial uncertainty (after calibration).
   double init_orientation_sigma = 0.03;  // rad
   double init_position_sigma = 0.02;     // m
@@ -455,6 +467,7 @@ class BodyFilter {
   BodyFilterCounters counters_;
   Eigen::Vector3d g_G_;
   int frame_in_interval_ = 0;
+  int links_every_ = 1, gravity_every_ = 1;  // corrections per link / gravity update (link_rate_hz, gravity_rate_hz)
   bool initialised_ = false;
   bool first_frame_ = true;
 };

@@ -285,14 +285,24 @@ eskf::Measurement<1> contact_height_measurement(const eskf::State& state, const 
   return m;
 }
 
-eskf::Measurement<3> gravity_measurement(const eskf::State& state, eskf::BlockRef<eskf::So3> q, const Vector3d& f_lp_S,
+eskf::Measurement<2> gravity_measurement(const eskf::State& state, eskf::BlockRef<eskf::So3> q, const Vector3d& f_lp_S,
                                          const Vector3d& f_expected_G, double sigma_mps2) {
   const Vector3d h = state.quat(q).conjugate() * f_expected_G;
-  eskf::Measurement<3> m;
   const double n = f_lp_S.norm();
-  m.residual = (n > 0.0 ? Vector3d(f_lp_S * (f_expected_G.norm() / n)) : h) - h;
-  m.add_jacobian(q, skew(h));
-  m.noise = sigma_mps2 * sigma_mps2 * Matrix3d::Identity();
+  // The plane normal to the measured direction d (h's when nothing was measured): a basis fixed by the measurement,
+  // so that the Jacobian is exact. The row left out is the one along d, which is h's direction up to the residual:
+  // along h the 3-row residual has no Jacobian (h^T [h]x = 0), so it carried no information.
+  const Vector3d d = n > 0.0 ? Vector3d(f_lp_S / n) : h.normalized();
+  Eigen::Index least = 0;
+  d.cwiseAbs().minCoeff(&least);
+  const Vector3d u = d.cross(Vector3d::Unit(least)).normalized();
+  Eigen::Matrix<double, 2, 3> B;
+  B.row(0) = u.transpose();
+  B.row(1) = d.cross(u).transpose();
+  eskf::Measurement<2> m;
+  m.residual = B * ((n > 0.0 ? Vector3d(f_lp_S * (f_expected_G.norm() / n)) : h) - h);
+  m.add_jacobian(q, Eigen::Matrix<double, 2, 3>(B * skew(h)));
+  m.noise = sigma_mps2 * sigma_mps2 * Eigen::Matrix2d::Identity();
   return m;
 }
 

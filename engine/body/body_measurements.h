@@ -96,8 +96,11 @@ eskf::Measurement<1> contact_height_measurement(const eskf::State& state, const 
 // Inclination from the low-passed specific force f_lp_S (body_filter.h): its direction against the expected specific
 // force in G, f_expected_G = LP(a_G) - g_G (for a sensor at rest, -g_G: up). The residual compares directions only,
 // at the expected magnitude (the accelerometer's scale and soft tissue do not tilt the estimate):
-//   r = f_lp_S |f_e| / |f_lp_S| - R_SG f_e,  H_theta = [R_SG f_e]x  (right error on q_GS).
-eskf::Measurement<3> gravity_measurement(const eskf::State& state, eskf::BlockRef<eskf::So3> q,
+//   r = f_lp_S |f_e| / |f_lp_S| - R_SG f_e,  H_theta = [R_SG f_e]x  (right error on q_GS),
+// projected on the plane normal to the measured direction (B, 2 x 3, orthonormal rows): r2 = B r, H2 = B H_theta.
+// The third row (along the direction) has no Jacobian, so it carries no information and cost a full covariance
+// downdate of the dense body (a third of the gravity updates' cost).
+eskf::Measurement<2> gravity_measurement(const eskf::State& state, eskf::BlockRef<eskf::So3> q,
                                          const Eigen::Vector3d& f_lp_S, const Eigen::Vector3d& f_expected_G,
                                          double sigma_mps2);
 

@@ -128,7 +128,7 @@ void Filter::predict_grouped(const Transition& F) {
       const auto& e = entries[static_cast<std::size_t>(k)];
       auto it = std::find_if(touched_.begin(), touched_.end(), [&](const Touched& t) { return t.offset == e.row; });
       if (it == touched_.end()) {
-        touched_.push_back(Touched{e.row, e.rows, false});
+        touched_.push_back(Touched{e.row, e.rows, false, 0});
         it = touched_.end() - 1;
       }
       it->has_diag |= (e.col == e.row);
@@ -176,7 +176,19 @@ void Filter::predict_grouped(const Transition& F) {
   check_diagonal();
 }
 
+void Filter::flush_deferred() {
+  if (u_cols_ == 0) return;
+  Eigen::MatrixXd& P = state_.covariance();
+  // The lower triangle by the rank-k symmetric product, then mirrored: P stays exactly symmetric.
+  P.selfadjointView<Eigen::Lower>().rankUpdate(U_.leftCols(u_cols_), -1.0);
+  const Eigen::Index n = P.rows();
+  for (Eigen::Index j = 1; j < n; ++j) P.col(j).head(j) = P.row(j).head(j).transpose();
+  u_cols_ = 0;
+  check_diagonal();
+}
+
 void Filter::predict(const Transition& F) {
+  flush_deferred();
   if (grouped()) {
     predict_grouped(F);
     return;
@@ -186,39 +198,82 @@ void Filter::predict(const Transition& F) {
   const auto& entries = F.entries();
   // The distinct touched row blocks: F is the identity outside them.
   touched_.clear();
+  const auto touched_index = [&](int offset) {
+    for (std::size_t i = 0; i < touched_.size(); ++i)
+      if (touched_[i].offset == offset) return static_cast<int>(i);
+    return -1;
+  };
   for (const auto& e : entries) {
-    bool seen = false;
-    for (const Touched& t : touched_) seen |= (t.offset == e.row);
-    if (!seen) touched_.push_back(Touched{e.row, e.rows, false});
+    if (touched_index(e.row) < 0) touched_.push_back(Touched{e.row, e.rows, false, static_cast<int>(touched_.size())});
   }
-  int touched_dim = 0;
-  for (Touched& t : touched_) {
-    for (const auto& e : entries) t.has_diag |= (e.row == t.offset && e.col == t.offset);
-    touched_dim += t.dim;
+  // Components: a block's new rows (columns) read the old rows (columns) of its entries' column blocks, so a touched
+  // column block must be computed together with the row block that reads it (union-find on the component labels).
+  // A body's sensors are independent: 17 components of 12, each done in a scratch that stays in the L1 cache,
+  // instead of one touched x n scratch zeroed, filled and copied back (a third of the dense body's time before).
+  const auto root = [&](int i) {
+    while (touched_[static_cast<std::size_t>(i)].component != i) i = touched_[static_cast<std::size_t>(i)].component;
+    return i;
+  };
+  for (const auto& e : entries) {
+    const int r = touched_index(e.row);
+    if (e.row == e.col) touched_[static_cast<std::size_t>(r)].has_diag = true;
+    const int c = touched_index(e.col);
+    if (c < 0) continue;  // an untouched column block: its rows are never written
+    const int a = root(r), b = root(c);
+    if (a != b) touched_[static_cast<std::size_t>(std::max(a, b))].component = std::min(a, b);
   }
-  // One pass over the touched blocks: rows (M = F P, from the old P) or columns (P' = M F^T, from M). Each pass
-  // computes all its blocks into scratch before writing any back, since F may couple touched blocks.
+  for (std::size_t i = 0; i < touched_.size(); ++i) touched_[i].component = root(static_cast<int>(i));
+  component_order_.resize(touched_.size());
+  for (std::size_t i = 0; i < touched_.size(); ++i) component_order_[i] = static_cast<int>(i);
+  std::stable_sort(component_order_.begin(), component_order_.end(), [&](int a, int b) {
+    return touched_[static_cast<std::size_t>(a)].component < touched_[static_cast<std::size_t>(b)].component;
+  });
+  // One pass over the touched blocks, a component at a time: rows (M = F P, from the old P) or columns (P' = M F^T,
+  // from M). Each component is computed into scratch before any of it is written back, since F couples its blocks.
   auto pass = [&](Eigen::MatrixXd& scratch, bool rows) {
-    if (rows) scratch.setZero(touched_dim, n);
-    else scratch.setZero(n, touched_dim);
-    int at = 0;
-    for (const Touched& t : touched_) {
-      for (const auto& e : entries)
-        if (e.row == t.offset) (rows ? e.rows_kernel : e.cols_kernel)(scratch, at, F.data(e), P, e.col);
-      if (!t.has_diag) {
-        if (rows) scratch.middleRows(at, t.dim) += P.middleRows(t.offset, t.dim);
-        else scratch.middleCols(at, t.dim) += P.middleCols(t.offset, t.dim);
+    for (std::size_t first = 0; first < component_order_.size();) {
+      const int comp = touched_[static_cast<std::size_t>(component_order_[first])].component;
+      std::size_t last = first;
+      int dim = 0;
+      while (last < component_order_.size() &&
+             touched_[static_cast<std::size_t>(component_order_[last])].component == comp) {
+        dim += touched_[static_cast<std::size_t>(component_order_[last])].dim;
+        ++last;
       }
-      at += t.dim;
-    }
-    at = 0;
-    for (const Touched& t : touched_) {
-      if (rows) P.middleRows(t.offset, t.dim) = scratch.middleRows(at, t.dim);
-      else P.middleCols(t.offset, t.dim) = scratch.middleCols(at, t.dim);
-      at += t.dim;
+      if (rows) scratch.topRows(dim).setZero();
+      else scratch.leftCols(dim).setZero();
+      int at = 0;
+      for (std::size_t k = first; k < last; ++k) {
+        const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
+        for (const auto& e : entries)
+          if (e.row == t.offset) (rows ? e.rows_kernel : e.cols_kernel)(scratch, at, F.data(e), P, e.col);
+        if (!t.has_diag) {
+          if (rows) scratch.middleRows(at, t.dim) += P.middleRows(t.offset, t.dim);
+          else scratch.middleCols(at, t.dim) += P.middleCols(t.offset, t.dim);
+        }
+        at += t.dim;
+      }
+      at = 0;
+      for (std::size_t k = first; k < last; ++k) {
+        const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
+        if (rows) P.middleRows(t.offset, t.dim) = scratch.topRows(dim).middleRows(at, t.dim);
+        else P.middleCols(t.offset, t.dim) = scratch.leftCols(dim).middleCols(at, t.dim);
+        at += t.dim;
+      }
+      first = last;
     }
   };
-  if (touched_dim > 0) {
+  if (!touched_.empty()) {
+    // Scratch for the widest component (and the widest block, for the symmetrisation below), grown only.
+    std::vector<int>& width = component_width_;
+    width.assign(touched_.size(), 0);
+    int widest = 0;
+    for (const Touched& t : touched_) {
+      width[static_cast<std::size_t>(t.component)] += t.dim;
+      widest = std::max({widest, width[static_cast<std::size_t>(t.component)], t.dim});
+    }
+    if (scratch_rows_.rows() < widest || scratch_rows_.cols() != n) scratch_rows_.resize(widest, n);
+    if (scratch_cols_.cols() < widest || scratch_cols_.rows() != n) scratch_cols_.resize(n, widest);
     pass(scratch_rows_, true);
     pass(scratch_cols_, false);
   }
@@ -266,6 +321,12 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, in
     // P <- G P G^T with G = I outside this block: the block's rows become G P_b., its diagonal block G P_bb G^T,
     // and its columns the transpose of its rows. Writing the columns as that transpose (rather than a second
     // product P_.b G^T, which rounds differently) keeps P exactly symmetric.
+    if (u_cols_ > 0) {  // deferred downdates: G P G^T = G P0 G^T - (G U)(G U)^T, G acting on the block's rows
+      Eigen::Map<Eigen::Matrix<double, 3, Eigen::Dynamic>> Uo(scratch(buf_reset_u_, 3 * static_cast<size_t>(u_cols_)),
+                                                              3, u_cols_);
+      Uo.noalias() = G * U_.block(o, 0, 3, u_cols_);
+      U_.block(o, 0, 3, u_cols_) = Uo;
+    }
     reset_rows_.resize(3, n);
     reset_rows_.noalias() = G.lazyProduct(P.middleRows<3>(o));
     const Eigen::Matrix3d P_bb = reset_rows_.middleCols<3>(o) * G.transpose();

@@ -29,6 +29,15 @@
 //      `covariance_repairs()`, which a healthy run keeps at zero (tests assert it).
 //   6. Non-finite residuals or Jacobians are rejected before they reach the state (counted as kNonFinite).
 //
+// Deferred downdates (begin_deferred / end_deferred, dense filters): between the two, full-scope symmetric updates
+// keep the covariance as P = P0 - U U^T, appending each update's W (N x M) to U instead of downdating P0. The next
+// update's P H^T is P0 H^T - U (U^T H^T), exact (O(N k M) for the k columns of U so far), and the SO(3) resets
+// apply G to the block's rows of P0 and of U. end_deferred (or flush_deferred) downdates P0 once, by the rank-k
+// symmetric product of U (half the flops, and at matrix-product speed: a rank-3 downdate of a 200 x 200 P streams
+// the whole matrix for 3 multiply-adds per entry). Gain, gate, state correction and the covariance are those of the
+// sequential updates, up to rounding. A local-scope or Joseph update flushes first; predict() flushes; code that
+// reads or writes the covariance itself must flush (or end) first.
+//
 // Grouped covariance (set_covariance_groups): the error state is cut into groups (a body's sensors) whose mutual
 // covariances are kept at zero. Prediction must not couple groups (it is applied per group: P_gg <- F_g P_gg F_g^T
 // + Q_g); an update of the groups it touches uses their exact joint covariance (block-diagonal across them), so
@@ -287,6 +296,16 @@ class Filter {
   // P <- F P F^T + Q. The nominal state is propagated by the model itself (it owns the strapdown).
   void predict(const Transition& F);
 
+  // Deferred downdates (see the header comment). begin_deferred is a no-op for a grouped covariance.
+  void begin_deferred() { deferred_ = !grouped(); }
+  void flush_deferred();
+  void end_deferred() {
+    flush_deferred();
+    deferred_ = false;
+  }
+  bool deferred() const { return deferred_; }
+  int deferred_rank() const { return u_cols_; }  // columns of U not yet applied
+
   // Gate, update, inject, reset. `gate` = false bypasses the gate for this call (counted as usual).
   template <int M>
   UpdateResult update(ChannelId channel, const Measurement<M>& m, bool gate = true,
@@ -339,15 +358,22 @@ class Filter {
   double reset_min_angle_ = 0.0;
   uint64_t repairs_ = 0;
   // Scratch, sized on first use, so steady-state steps do not allocate.
-  Eigen::MatrixXd scratch_rows_, scratch_cols_;  // predict: touched rows x n, n x touched columns
+  Eigen::MatrixXd scratch_rows_, scratch_cols_;  // predict: one component's rows x n, n x its columns
   Eigen::MatrixXd reset_rows_;                   // SO(3) reset: 3 x n
+  bool deferred_ = false;
+  Eigen::MatrixXd U_;  // deferred downdates: P = P0 - U.leftCols(u_cols_) U.leftCols(u_cols_)^T
+  int u_cols_ = 0;
+  mutable std::vector<double> buf_t_, buf_reset_u_;  // U^T H^T (u_cols_ x M); a reset's G U_b (3 x u_cols_)
   mutable std::vector<double> buf_pht_, buf_k_, buf_w_;
   Eigen::VectorXd dx_;
   struct Touched {
     int offset, dim;
     bool has_diag;
+    int component;  // predict: touched blocks whose new rows read each other's old rows share a component
   };
   std::vector<Touched> touched_;
+  std::vector<int> component_order_;  // predict scratch: touched_ indices grouped by component
+  std::vector<int> component_width_;  // predict scratch: per component label, its rows
   // Grouped covariance.
   std::vector<CovarianceGroup> groups_;
   std::vector<int> group_of_;       // per error index
@@ -374,6 +400,16 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
   for (int i = 0; i < m.block_count(); ++i) {
     const auto& c = m.column(i);
     c.pht(PHt, P, H, c.err_offset, c.col);
+  }
+  if (u_cols_ > 0) {  // deferred downdates: P H^T = P0 H^T - U (U^T H^T), U^T H^T from the measured blocks' rows
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, M>> T(scratch(buf_t_, static_cast<size_t>(u_cols_) * M), u_cols_,
+                                                           M);
+    T.setZero();
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      T.noalias() += U_.block(c.err_offset, 0, c.dim, u_cols_).transpose() * H.middleCols(c.col, c.dim).transpose();
+    }
+    PHt.noalias() -= U_.leftCols(u_cols_) * T;
   }
   S = m.noise;
   for (int i = 0; i < m.block_count(); ++i) {
@@ -404,6 +440,7 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     return count(channel, result, 0.0);
   }
   if (grouped()) return update_grouped(channel, m, gate, result);
+  if (u_cols_ > 0 && (scope == UpdateScope::kLocal || form_ != UpdateForm::kSymmetricDowndate)) flush_deferred();
   const Eigen::Index n = state_.error_dim();
   NxM<M> PHt(scratch(buf_pht_, n * M), n, M);
   Eigen::Matrix<double, M, M> S;
@@ -441,6 +478,17 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
       const auto& c = m.column(i);
       if (first(i)) P.middleCols(c.err_offset, c.dim) = P.middleRows(c.err_offset, c.dim).transpose();
     }
+  } else if (form_ == UpdateForm::kSymmetricDowndate && deferred_) {
+    // W = P H^T L^-T, appended to U (flush_deferred downdates P0 by U U^T).
+    const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
+    if (U_.rows() != n) {
+      U_.resize(n, std::max<Eigen::Index>(64, 2 * M));
+      u_cols_ = 0;
+    } else if (U_.cols() < u_cols_ + M) {
+      U_.conservativeResize(Eigen::NoChange, std::max<Eigen::Index>(2 * U_.cols(), u_cols_ + M));
+    }
+    U_.middleCols(u_cols_, M).noalias() = PHt.lazyProduct(L_inv.transpose());
+    u_cols_ += M;
   } else if (form_ == UpdateForm::kSymmetricDowndate) {
     // W = P H^T L^-T  ->  P - W W^T == P - K S K^T == (I - K H) P.
     const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
@@ -460,7 +508,7 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     P = 0.5 * (P + P.transpose()).eval();
   }
   inject_and_reset(dx_, measured, m.block_count());
-  check_diagonal();
+  if (u_cols_ == 0) check_diagonal();  // with downdates pending, at the flush
   return count(channel, result, result.chi2);
 }
 

@@ -57,6 +57,26 @@ TEST(BodyMeasurements, LinkJacobiansForEveryLink) {
   }
 }
 
+// The inclination update, 2 rows on the plane normal to the measured specific force: exact Jacobian, and at zero
+// tilt error a zero residual; a tilt about an axis in that plane shows in the residual by its angle times |f|.
+TEST(BodyMeasurements, GravityTwoRowsNormalToTheMeasuredDirection) {
+  const Fixture f(3);
+  const Vector3d f_e_G(0.3, -0.2, 9.81);
+  for (std::size_t i = 0; i < f.blocks.size(); ++i) {
+    const Vector3d truth_S = f.state.quat(f.blocks[i].q).conjugate() * f_e_G;
+    const Vector3d f_lp_S = math::exp_quat(Vector3d(0.02, -0.01, 0.03)) * truth_S * 1.05;
+    EXPECT_TRUE(test::expect_measurement_jacobian(
+        f.state, [&](const eskf::State& s) { return gravity_measurement(s, f.blocks[i].q, f_lp_S, f_e_G, 0.5); },
+        1e-7))
+        << "sensor " << i;
+    EXPECT_LT(gravity_measurement(f.state, f.blocks[i].q, truth_S * 0.9, f_e_G, 0.5).residual.norm(), 1e-12);
+    const Vector3d axis = truth_S.unitOrthogonal();
+    const Vector3d tilted = math::exp_quat(Vector3d(0.01 * axis)) * truth_S;
+    EXPECT_NEAR(gravity_measurement(f.state, f.blocks[i].q, tilted, f_e_G, 0.5).residual.norm(),
+                0.01 * f_e_G.norm(), 1e-4);
+  }
+}
+
 // Velocity links: exact Jacobians on every link whose path has no interpolated segment (the documented
 // approximation drops the interpolated segments' second-order lever terms).
 TEST(BodyMeasurements, LinkVelocityJacobiansWithoutInterpolatedSegments) {

@@ -937,6 +937,92 @@ TEST(EskfLocal, ResetThresholdSkipsOnlyTheSmallUnmeasuredResets) {
   EXPECT_LT(diff, 2.0 * d * max_abs(Pb.block(3, 3, 6, 6)));  // |G P G^T - P| <= ~|dtheta| |P|
 }
 
+// Deferred downdates (Filter::begin_deferred): a sequence of full updates of sizes 1, 2 and 3 on a dense prior with
+// orientation blocks (every SO(3) reset, measured and not), a gated outlier and a mahalanobis2 query in the middle,
+// then a local update (which flushes) and a prediction: the same decisions, state and covariance as the sequential
+// updates, up to rounding (1e-12 on O(0.1) entries: the rank-k product sums in another order); P exactly
+// symmetric after the flush.
+TEST(EskfDeferred, SameDecisionsStateAndCovarianceAsSequentialUpdates) {
+  std::mt19937 rng(31);
+  State s;
+  std::vector<BlockRef<So3>> q;
+  std::vector<BlockRef<Rn<3>>> v;
+  for (int i = 0; i < 4; ++i) {
+    q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
+    v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
+  }
+  s.covariance() = 0.02 * random_spd(24, rng, 0.2);
+  Filter seq(s), def(s);
+  const ChannelId c1s = seq.add_channel("m1", 1, 0.99), c2s = seq.add_channel("m2", 2, 0.99),
+                  c3s = seq.add_channel("m3", 3, 0.99);
+  const ChannelId c1d = def.add_channel("m1", 1, 0.99), c2d = def.add_channel("m2", 2, 0.99),
+                  c3d = def.add_channel("m3", 3, 0.99);
+  def.begin_deferred();
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int k = 0; k < 12; ++k) {
+    const int a = k % 4, b = (k + 1) % 4;
+    if (k % 3 == 0) {
+      Measurement<3> m;
+      m.residual = random_vec3(rng, k == 6 ? 5.0 : 0.05);  // k = 6: an outlier for the gate
+      m.add_jacobian(q[a], Mat3(random_matrix(3, 3, rng)));
+      m.add_jacobian(v[b], Mat3(random_matrix(3, 3, rng)));
+      m.noise = 0.01 * Mat3::Identity();
+      EXPECT_NEAR(seq.mahalanobis2(m), def.mahalanobis2(m), 1e-9 * seq.mahalanobis2(m));
+      const UpdateResult rs = seq.update(c3s, m), rd = def.update(c3d, m);
+      EXPECT_EQ(rs.decision, rd.decision) << k;
+      EXPECT_NEAR(rs.chi2, rd.chi2, 1e-9 * (1.0 + rs.chi2)) << k;
+    } else if (k % 3 == 1) {
+      Measurement<2> m;
+      m.residual = Eigen::Vector2d(0.05 * g(rng), 0.05 * g(rng));
+      m.add_jacobian(q[a], Eigen::Matrix<double, 2, 3>(random_matrix(2, 3, rng)));
+      m.noise = 0.01 * Eigen::Matrix2d::Identity();
+      EXPECT_EQ(seq.update(c2s, m).decision, def.update(c2d, m).decision) << k;
+    } else {
+      Measurement<1> m;
+      m.residual(0) = 0.05 * g(rng);
+      m.add_jacobian(v[a], Eigen::Matrix<double, 1, 3>(random_matrix(1, 3, rng)));
+      m.add_jacobian(q[b], Eigen::Matrix<double, 1, 3>(random_matrix(1, 3, rng)));
+      m.noise(0, 0) = 0.01;
+      EXPECT_EQ(seq.update(c1s, m).decision, def.update(c1d, m).decision) << k;
+    }
+  }
+  EXPECT_EQ(def.stats(c3d).rejected_gate, 1u);
+  EXPECT_EQ(seq.stats(c3s).rejected_gate, 1u);
+  EXPECT_GT(def.deferred_rank(), 20);  // 3 x 3 + 4 x 2 + 4 x 1 accepted rows pending
+  EXPECT_LT(max_abs(seq.state().minus(def.state())), 1e-12);
+  // A local update flushes first (it downdates the measured rows of the real P).
+  Measurement<3> local;
+  local.residual = random_vec3(rng, 0.05);
+  local.add_jacobian(q[2], Mat3(Mat3::Identity()));
+  local.noise = 0.01 * Mat3::Identity();
+  ASSERT_TRUE(seq.update(c3s, local, true, UpdateScope::kLocal).accepted());
+  ASSERT_TRUE(def.update(c3d, local, true, UpdateScope::kLocal).accepted());
+  EXPECT_EQ(def.deferred_rank(), 0);
+  EXPECT_LT(max_abs(seq.state().covariance() - def.state().covariance()), 1e-12);
+  // More deferred updates, then a prediction (which flushes).
+  Measurement<3> m;
+  m.residual = random_vec3(rng, 0.05);
+  m.add_jacobian(q[1], Mat3(random_matrix(3, 3, rng)));
+  m.noise = 0.01 * Mat3::Identity();
+  ASSERT_TRUE(seq.update(c3s, m).accepted());
+  ASSERT_TRUE(def.update(c3d, m).accepted());
+  EXPECT_EQ(def.deferred_rank(), 3);
+  Transition F;
+  F.set(v[0], q[0], Mat3(0.1 * random_matrix(3, 3, rng)));
+  F.add_noise(v[0], 1e-4);
+  seq.predict(F);
+  def.predict(F);
+  EXPECT_EQ(def.deferred_rank(), 0);
+  EXPECT_TRUE(def.deferred());
+  def.end_deferred();
+  EXPECT_FALSE(def.deferred());
+  const MatrixXd& Pd = def.state().covariance();
+  EXPECT_LT(max_abs(seq.state().covariance() - Pd), 1e-12);
+  EXPECT_LT(max_abs(seq.state().minus(def.state())), 1e-12);
+  EXPECT_EQ(max_abs(Pd - Pd.transpose()), 0.0);
+  EXPECT_EQ(def.covariance_repairs(), 0u);
+}
+
 TEST(EskfGrouped, GroupsMustCoverTheStateWithoutSplittingBlocks) {
   std::mt19937 rng(19);
   Grouped g(rng);
