@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 #include <type_traits>
 #include <fmt/format.h>
 
@@ -198,14 +199,31 @@ void Filter::predict(const Transition& F) {
   const auto& entries = F.entries();
   // The distinct touched row blocks: F is the identity outside them.
   touched_.clear();
-  const auto touched_index = [&](int offset) {
-    for (std::size_t i = 0; i < touched_.size(); ++i)
-      if (touched_[i].offset == offset) return static_cast<int>(i);
-    return -1;
-  };
+  touched_at_.assign(static_cast<std::size_t>(n), -1);
+  const auto touched_index = [&](int offset) { return touched_at_[static_cast<std::size_t>(offset)]; };
   for (const auto& e : entries) {
-    if (touched_index(e.row) < 0) touched_.push_back(Touched{e.row, e.rows, false, static_cast<int>(touched_.size())});
+    if (touched_index(e.row) < 0) {
+      touched_at_[static_cast<std::size_t>(e.row)] = static_cast<int>(touched_.size());
+      touched_.push_back(Touched{e.row, e.rows, false, static_cast<int>(touched_.size())});
+    }
   }
+  // Each touched block's entries (CSR), so that the passes below are O(entries), not O(touched x entries).
+  entry_start_.assign(touched_.size() + 1, 0);
+  for (const auto& e : entries) ++entry_start_[static_cast<std::size_t>(touched_index(e.row)) + 1];
+  for (std::size_t i = 0; i < touched_.size(); ++i) entry_start_[i + 1] += entry_start_[i];
+  entry_list_.resize(entries.size());
+  {
+    std::vector<int>& fill = component_width_;  // scratch: the next free slot per touched block
+    fill.assign(entry_start_.begin(), entry_start_.end() - 1);
+    for (std::size_t k = 0; k < entries.size(); ++k) {
+      entry_list_[static_cast<std::size_t>(fill[static_cast<std::size_t>(touched_index(entries[k].row))]++)] =
+          static_cast<int>(k);
+    }
+  }
+  const auto entries_of = [&](int ti) {
+    return std::span<const int>(entry_list_.data() + entry_start_[static_cast<std::size_t>(ti)],
+                                entry_list_.data() + entry_start_[static_cast<std::size_t>(ti) + 1]);
+  };
   // Components: a block's new rows (columns) read the old rows (columns) of its entries' column blocks, so a touched
   // column block must be computed together with the row block that reads it (union-find on the component labels).
   // A body's sensors are independent: 17 components of 12, each done in a scratch that stays in the L1 cache,
@@ -228,66 +246,72 @@ void Filter::predict(const Transition& F) {
   std::stable_sort(component_order_.begin(), component_order_.end(), [&](int a, int b) {
     return touched_[static_cast<std::size_t>(a)].component < touched_[static_cast<std::size_t>(b)].component;
   });
-  // One pass over the touched blocks, a component at a time: rows (M = F P, from the old P) or columns (P' = M F^T,
-  // from M). Each component is computed into scratch before any of it is written back, since F couples its blocks.
-  auto pass = [&](Eigen::MatrixXd& scratch, bool rows) {
+  // P' = F P F^T, a component's column blocks at a time: X = P F^T on its columns (contiguous reads of the old P;
+  // F^T couples only the component's own blocks and untouched ones), then F X (F applied to the rows of the small
+  // N x w scratch X), written to those columns. Later components read only their own, still old, columns. The
+  // touched rows are then the transpose of the touched columns: that covers the untouched columns (P'[t, u] =
+  // P'[u, t]^T, and P'[u, t] = (P F^T)[u, t] since F is the identity on u's rows) and makes P' exactly symmetric.
+  // Every access but the last is column-wise, on the column-major P.
+  if (!touched_.empty()) {
+    std::vector<int>& width = component_width_;
+    width.assign(touched_.size(), 0);
+    int widest = 0, touched_dim = 0;
+    for (const Touched& t : touched_) {
+      width[static_cast<std::size_t>(t.component)] += t.dim;
+      widest = std::max(widest, width[static_cast<std::size_t>(t.component)]);
+      touched_dim += t.dim;
+    }
+    Eigen::MatrixXd& X = scratch_cols_;  // N x widest: P F^T on one component's columns
+    Eigen::MatrixXd& Z = scratch_rows_;  // touched_dim x widest: F X on the touched rows
+    if (X.rows() != n || X.cols() != widest) X.resize(n, widest);
+    if (Z.rows() != touched_dim || Z.cols() != widest) Z.resize(touched_dim, widest);
     for (std::size_t first = 0; first < component_order_.size();) {
       const int comp = touched_[static_cast<std::size_t>(component_order_[first])].component;
       std::size_t last = first;
-      int dim = 0;
       while (last < component_order_.size() &&
              touched_[static_cast<std::size_t>(component_order_[last])].component == comp) {
-        dim += touched_[static_cast<std::size_t>(component_order_[last])].dim;
         ++last;
       }
-      if (rows) scratch.topRows(dim).setZero();
-      else scratch.leftCols(dim).setZero();
+      X.setZero();
       int at = 0;
       for (std::size_t k = first; k < last; ++k) {
         const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
-        for (const auto& e : entries)
-          if (e.row == t.offset) (rows ? e.rows_kernel : e.cols_kernel)(scratch, at, F.data(e), P, e.col);
-        if (!t.has_diag) {
-          if (rows) scratch.middleRows(at, t.dim) += P.middleRows(t.offset, t.dim);
-          else scratch.middleCols(at, t.dim) += P.middleCols(t.offset, t.dim);
+        for (const int ei : entries_of(component_order_[k])) {
+          const auto& e = entries[static_cast<std::size_t>(ei)];
+          e.cols_kernel(X, at, F.data(e), P, e.col);
         }
+        if (!t.has_diag) X.middleCols(at, t.dim) += P.middleCols(t.offset, t.dim);
         at += t.dim;
+      }
+      Z.setZero();
+      int zat = 0;
+      for (std::size_t ri = 0; ri < touched_.size(); ++ri) {
+        const Touched& r = touched_[ri];
+        for (const int ei : entries_of(static_cast<int>(ri))) {
+          const auto& e = entries[static_cast<std::size_t>(ei)];
+          e.rows_kernel(Z, zat, F.data(e), X, e.col);
+        }
+        if (!r.has_diag) Z.middleRows(zat, r.dim) += X.middleRows(r.offset, r.dim);
+        zat += r.dim;
       }
       at = 0;
       for (std::size_t k = first; k < last; ++k) {
         const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
-        if (rows) P.middleRows(t.offset, t.dim) = scratch.topRows(dim).middleRows(at, t.dim);
-        else P.middleCols(t.offset, t.dim) = scratch.leftCols(dim).middleCols(at, t.dim);
+        P.middleCols(t.offset, t.dim) = X.middleCols(at, t.dim);
+        zat = 0;
+        for (const Touched& r : touched_) {
+          P.block(r.offset, t.offset, r.dim, t.dim) = Z.block(zat, at, r.dim, t.dim);
+          zat += r.dim;
+        }
         at += t.dim;
       }
       first = last;
     }
-  };
-  if (!touched_.empty()) {
-    // Scratch for the widest component (and the widest block, for the symmetrisation below), grown only.
-    std::vector<int>& width = component_width_;
-    width.assign(touched_.size(), 0);
-    int widest = 0;
-    for (const Touched& t : touched_) {
-      width[static_cast<std::size_t>(t.component)] += t.dim;
-      widest = std::max({widest, width[static_cast<std::size_t>(t.component)], t.dim});
-    }
-    if (scratch_rows_.rows() < widest || scratch_rows_.cols() != n) scratch_rows_.resize(widest, n);
-    if (scratch_cols_.cols() < widest || scratch_cols_.rows() != n) scratch_cols_.resize(n, widest);
-    pass(scratch_rows_, true);
-    pass(scratch_cols_, false);
+    for (const Touched& t : touched_) P.middleRows(t.offset, t.dim) = P.middleCols(t.offset, t.dim).transpose();
   }
   for (const auto& q : F.noise()) {
     P.block(q.row, q.col, q.rows, q.cols) += F.matrix(q);
     if (q.row != q.col) P.block(q.col, q.row, q.cols, q.rows) += F.matrix(q).transpose();
-  }
-  // Re-symmetrise the touched rows/columns (the two passes round differently by a few ulp): average the rows with
-  // the transposed columns, then mirror (column access, so it vectorises on the column-major P).
-  for (const Touched& t : touched_) {
-    auto sym = scratch_cols_.leftCols(t.dim);  // step 2 is done with it; it has n rows and >= t.dim columns
-    sym = 0.5 * (P.middleCols(t.offset, t.dim) + P.middleRows(t.offset, t.dim).transpose());
-    P.middleCols(t.offset, t.dim) = sym;
-    P.middleRows(t.offset, t.dim) = sym.transpose();
   }
   check_diagonal();
 }

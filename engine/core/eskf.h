@@ -374,6 +374,8 @@ class Filter {
   std::vector<Touched> touched_;
   std::vector<int> component_order_;  // predict scratch: touched_ indices grouped by component
   std::vector<int> component_width_;  // predict scratch: per component label, its rows
+  std::vector<int> touched_at_;       // predict scratch: per error index, the touched_ index of its block (or -1)
+  std::vector<int> entry_start_, entry_list_;  // predict scratch: the Transition entries of each touched_ (CSR)
   // Grouped covariance.
   std::vector<CovarianceGroup> groups_;
   std::vector<int> group_of_;       // per error index
