@@ -19,23 +19,6 @@ if(KINETRACK_CCACHE)
   message(STATUS "kinetrack: using ccache (${KINETRACK_CCACHE})")
 endif()
 
-# AVX2 + FMA code generation (Eigen then uses 4-wide fused multiply-adds): the dense body filter runs ~1.5x faster
-# (docs/performance.md). Off by default: the binaries then need a CPU with AVX2 and FMA, and aiding plugins must be
-# built with the same flags (Eigen's alignment of fixed-size types changes with them, docs/aiding_plugins.md).
-option(KINETRACK_AVX2 "Compile for CPUs with AVX2 and FMA (faster dense body filter; not portable)" OFF)
-if(KINETRACK_AVX2)
-  include(CheckCXXSourceRuns)
-  set(CMAKE_REQUIRED_FLAGS "-mavx2 -mfma")
-  check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\") ? 0 : 1; }"
-                        KINETRACK_HOST_HAS_AVX2)
-  unset(CMAKE_REQUIRED_FLAGS)
-  if(NOT KINETRACK_HOST_HAS_AVX2)
-    message(FATAL_ERROR "KINETRACK_AVX2=ON but this CPU (or compiler) lacks AVX2/FMA: configure with -DKINETRACK_AVX2=OFF")
-  endif()
-  add_compile_options(-mavx2 -mfma)
-  message(STATUS "kinetrack: AVX2 + FMA code generation (KINETRACK_AVX2)")
-endif()
-
 option(KINETRACK_BUILD_TESTS "Build the unit tests" ON)
 option(KINETRACK_BUILD_BENCH "Build the Google Benchmark programs" ON)
 
