@@ -177,11 +177,43 @@ void Filter::predict_grouped(const Transition& F) {
   check_diagonal();
 }
 
+void Filter::apply_pending_resets() {
+  if (pending_resets_.empty()) return;
+  Eigen::MatrixXd& P = state_.covariance();
+  const Eigen::Index n = P.rows();
+  // P0 <- G P0 G^T for the block-diagonal G, by contiguous column accesses only (rows of the column-major P are
+  // strided: a first version that rewrote each reset block's 3 rows cost as much as the resets it saved): G on the
+  // reset blocks' 3-element segments of every column, then G^T on the reset blocks' columns. P is then symmetric up
+  // to rounding; the caller mirrors the lower triangle (flush_deferred), which makes it exactly symmetric.
+  for (Eigen::Index j = 0; j < n; ++j) {
+    double* col = P.col(j).data();
+    for (const PendingReset& r : pending_resets_) {
+      Eigen::Map<Eigen::Vector3d> x(col + r.offset);
+      x = (r.G * x).eval();
+    }
+  }
+  for (const PendingReset& r : pending_resets_) {
+    reset_rows_.resize(n, 3);
+    reset_rows_.noalias() = P.middleCols<3>(r.offset).lazyProduct(r.G.transpose());
+    P.middleCols<3>(r.offset) = reset_rows_;
+  }
+  for (Eigen::Index j = 0; j < u_cols_; ++j) {  // U <- G U
+    double* col = U_.col(j).data();
+    for (const PendingReset& r : pending_resets_) {
+      Eigen::Map<Eigen::Vector3d> x(col + r.offset);
+      x = (r.G * x).eval();
+    }
+  }
+  for (const PendingReset& r : pending_resets_) reset_slot_[static_cast<std::size_t>(r.offset)] = -1;
+  pending_resets_.clear();
+}
+
 void Filter::flush_deferred() {
-  if (u_cols_ == 0) return;
+  if (u_cols_ == 0 && pending_resets_.empty()) return;
+  apply_pending_resets();
   Eigen::MatrixXd& P = state_.covariance();
   // The lower triangle by the rank-k symmetric product, then mirrored: P stays exactly symmetric.
-  P.selfadjointView<Eigen::Lower>().rankUpdate(U_.leftCols(u_cols_), -1.0);
+  if (u_cols_ > 0) P.selfadjointView<Eigen::Lower>().rankUpdate(U_.leftCols(u_cols_), -1.0);
   const Eigen::Index n = P.rows();
   for (Eigen::Index j = 1; j < n; ++j) P.col(j).head(j) = P.row(j).head(j).transpose();
   u_cols_ = 0;
@@ -316,7 +348,7 @@ void Filter::predict(const Transition& F) {
   check_diagonal();
 }
 
-void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, int n_measured) {
+void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, int n_measured, bool defer_resets) {
   state_.plus(dx);
   const double min2 = reset_min_angle_ * reset_min_angle_;
   // Reset: the error after injection is dtheta' ~= (I - 0.5 [dtheta]x) (dtheta - dtheta_hat) for each SO(3) block
@@ -332,6 +364,20 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, in
     }
     const Eigen::Matrix3d G = Eigen::Matrix3d::Identity() - 0.5 * math::skew(d);
     const int o = b.err_offset;
+    if (defer_resets) {  // P = G (P0 - U U^T) G^T: the reset joins G's block (applied at the flush)
+      if (reset_slot_.size() != static_cast<std::size_t>(P.rows())) {
+        reset_slot_.assign(static_cast<std::size_t>(P.rows()), -1);
+      }
+      int& slot = reset_slot_[static_cast<std::size_t>(o)];
+      if (slot < 0) {
+        slot = static_cast<int>(pending_resets_.size());
+        pending_resets_.push_back(PendingReset{o, G});
+      } else {
+        Eigen::Matrix3d& acc = pending_resets_[static_cast<std::size_t>(slot)].G;
+        acc = (G * acc).eval();
+      }
+      continue;
+    }
     if (grouped()) {  // the block's rows and columns are zero outside its group
       const CovarianceGroup& g = groups_[static_cast<std::size_t>(group_of_[static_cast<std::size_t>(o)])];
       Eigen::Matrix<double, 3, Eigen::Dynamic> rows = G * P.block(o, g.offset, 3, g.dim);
@@ -345,12 +391,6 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, in
     // P <- G P G^T with G = I outside this block: the block's rows become G P_b., its diagonal block G P_bb G^T,
     // and its columns the transpose of its rows. Writing the columns as that transpose (rather than a second
     // product P_.b G^T, which rounds differently) keeps P exactly symmetric.
-    if (u_cols_ > 0) {  // deferred downdates: G P G^T = G P0 G^T - (G U)(G U)^T, G acting on the block's rows
-      Eigen::Map<Eigen::Matrix<double, 3, Eigen::Dynamic>> Uo(scratch(buf_reset_u_, 3 * static_cast<size_t>(u_cols_)),
-                                                              3, u_cols_);
-      Uo.noalias() = G * U_.block(o, 0, 3, u_cols_);
-      U_.block(o, 0, 3, u_cols_) = Uo;
-    }
     reset_rows_.resize(3, n);
     reset_rows_.noalias() = G.lazyProduct(P.middleRows<3>(o));
     const Eigen::Matrix3d P_bb = reset_rows_.middleCols<3>(o) * G.transpose();

@@ -31,10 +31,14 @@
 //
 // Deferred downdates (begin_deferred / end_deferred, dense filters): between the two, full-scope symmetric updates
 // keep the covariance as P = P0 - U U^T, appending each update's W (N x M) to U instead of downdating P0. The next
-// update's P H^T is P0 H^T - U (U^T H^T), exact (O(N k M) for the k columns of U so far), and the SO(3) resets
-// apply G to the block's rows of P0 and of U. end_deferred (or flush_deferred) downdates P0 once, by the rank-k
-// symmetric product of U (half the flops, and at matrix-product speed: a rank-3 downdate of a 200 x 200 P streams
-// the whole matrix for 3 multiply-adds per entry). Gain, gate, state correction and the covariance are those of the
+// update's P H^T is P0 H^T - U (U^T H^T), exact (O(N k M) for the k columns of U so far). The SO(3) resets are
+// deferred as well: P = G (P0 - U U^T) G^T with G block-diagonal (one 3 x 3 block per reset orientation, the
+// product of its resets so far), so a reset costs one 3 x 3 product instead of 3 strided rows and columns of P0 and
+// 3 rows of U. An update then works in G's frame: H~ = H G on the measured blocks, P~ H~^T from P0 and U, and
+// P H^T = G (P~ H~^T) (3 rows per reset block); U gains W~ = (P~ H~^T) L^-T. end_deferred (or flush_deferred)
+// applies G to P0 and to U's rows and downdates P0 once, by the rank-k symmetric product of U (half the flops, and
+// at matrix-product speed: a rank-3 downdate of a 200 x 200 P streams the whole matrix for 3 multiply-adds per
+// entry). Gain, gate, state correction and the covariance are those of the
 // sequential updates, up to rounding. A local-scope or Joseph update flushes first; predict() flushes; code that
 // reads or writes the covariance itself must flush (or end) first.
 //
@@ -305,6 +309,7 @@ class Filter {
   }
   bool deferred() const { return deferred_; }
   int deferred_rank() const { return u_cols_; }  // columns of U not yet applied
+  int deferred_resets() const { return static_cast<int>(pending_resets_.size()); }  // orientation blocks of G != I
 
   // Gate, update, inject, reset. `gate` = false bypasses the gate for this call (counted as usual).
   template <int M>
@@ -320,8 +325,11 @@ class Filter {
  private:
   template <int M>
   using NxM = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, M>>;
+  // P H^T and S = H P H^T + R. With deferred resets pending (G != I), also P~ H~^T (in G's frame, see the header
+  // comment) into PHt_frame when it is not null; without, PHt_frame is not written (it equals PHt).
   template <int M>
-  void innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<double, M, M>& S) const;
+  void innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<double, M, M>& S,
+                  NxM<M>* PHt_frame = nullptr) const;
   // Scratch of at least `size` doubles, kept across calls so steady-state updates do not allocate.
   double* scratch(std::vector<double>& buf, size_t size) const {
     if (buf.size() < size) buf.resize(size);
@@ -329,7 +337,10 @@ class Filter {
   }
   // Injects dx and resets the SO(3) blocks: those starting at one of the `measured` offsets always, the others when
   // their correction exceeds reset_min_angle_.
-  void inject_and_reset(const Eigen::VectorXd& dx, const int* measured = nullptr, int n_measured = 0);
+  // defer_resets: the update was a deferred one (its resets join G; see the header comment). Otherwise nothing is
+  // pending (a local or Joseph update flushed first) and the resets are applied to P.
+  void inject_and_reset(const Eigen::VectorXd& dx, const int* measured = nullptr, int n_measured = 0,
+                        bool defer_resets = false);
   void predict_grouped(const Transition& F);
   template <int M>
   UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
@@ -364,6 +375,16 @@ class Filter {
   Eigen::MatrixXd U_;  // deferred downdates: P = P0 - U.leftCols(u_cols_) U.leftCols(u_cols_)^T
   int u_cols_ = 0;
   mutable std::vector<double> buf_t_, buf_reset_u_;  // U^T H^T (u_cols_ x M); a reset's G U_b (3 x u_cols_)
+  // Deferred SO(3) resets: G's blocks that are not the identity (error offset and the product of the block's resets
+  // since the last flush), and per error index the slot in pending_resets_ (or -1).
+  struct PendingReset {
+    int offset;
+    Eigen::Matrix3d G;
+  };
+  std::vector<PendingReset> pending_resets_;
+  std::vector<int> reset_slot_;
+  mutable std::vector<double> buf_pht_frame_;
+  void apply_pending_resets();  // P0 <- G P0 G^T, U <- G U, G <- I
   mutable std::vector<double> buf_pht_, buf_k_, buf_w_;
   Eigen::VectorXd dx_;
   struct Touched {
@@ -395,13 +416,34 @@ class Filter {
 // ---------------------------------------------------------------------------------------------------------------
 
 template <int M>
-void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<double, M, M>& S) const {
+void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<double, M, M>& S,
+                        NxM<M>* PHt_frame) const {
   const Eigen::MatrixXd& P = state_.covariance();
   const auto& H = m.H();
-  PHt.setZero();
+  const bool framed = !pending_resets_.empty();
+  // Pending resets: the products below use H~ = H G (G's blocks on the measured orientations) and give P~ H~^T,
+  // computed into the frame buffer; P H^T is then G (P~ H~^T).
+  typename Measurement<M>::Jacobian Hf;
+  if (framed) {
+    Hf = H;
+    for (int i = 0; i < m.block_count(); ++i) {
+      const auto& c = m.column(i);
+      const int slot = reset_slot_[static_cast<std::size_t>(c.err_offset)];
+      if (slot >= 0) {
+        Hf.template middleCols<3>(c.col) =
+            H.template middleCols<3>(c.col) * pending_resets_[static_cast<std::size_t>(slot)].G;
+      }
+    }
+  }
+  const auto& Hu = framed ? Hf : H;
+  const Eigen::Index n = PHt.rows();
+  NxM<M> F(framed ? (PHt_frame ? PHt_frame->data() : scratch(buf_pht_frame_, static_cast<size_t>(n) * M))
+                  : PHt.data(),
+           n, M);
+  F.setZero();
   for (int i = 0; i < m.block_count(); ++i) {
     const auto& c = m.column(i);
-    c.pht(PHt, P, H, c.err_offset, c.col);
+    c.pht(F, P, Hu, c.err_offset, c.col);
   }
   if (u_cols_ > 0) {  // deferred downdates: P H^T = P0 H^T - U (U^T H^T), U^T H^T from the measured blocks' rows
     Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, M>> T(scratch(buf_t_, static_cast<size_t>(u_cols_) * M), u_cols_,
@@ -409,9 +451,15 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
     T.setZero();
     for (int i = 0; i < m.block_count(); ++i) {
       const auto& c = m.column(i);
-      T.noalias() += U_.block(c.err_offset, 0, c.dim, u_cols_).transpose() * H.middleCols(c.col, c.dim).transpose();
+      T.noalias() += U_.block(c.err_offset, 0, c.dim, u_cols_).transpose() * Hu.middleCols(c.col, c.dim).transpose();
     }
-    PHt.noalias() -= U_.leftCols(u_cols_) * T;
+    F.noalias() -= U_.leftCols(u_cols_) * T;
+  }
+  if (framed) {
+    PHt = F;
+    for (const PendingReset& r : pending_resets_) {
+      PHt.template middleRows<3>(r.offset) = r.G * F.template middleRows<3>(r.offset);
+    }
   }
   S = m.noise;
   for (int i = 0; i < m.block_count(); ++i) {
@@ -442,11 +490,15 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     return count(channel, result, 0.0);
   }
   if (grouped()) return update_grouped(channel, m, gate, result);
-  if (u_cols_ > 0 && (scope == UpdateScope::kLocal || form_ != UpdateForm::kSymmetricDowndate)) flush_deferred();
+  if ((u_cols_ > 0 || !pending_resets_.empty()) &&
+      (scope == UpdateScope::kLocal || form_ != UpdateForm::kSymmetricDowndate)) {
+    flush_deferred();  // these write P itself
+  }
   const Eigen::Index n = state_.error_dim();
   NxM<M> PHt(scratch(buf_pht_, n * M), n, M);
+  NxM<M> PHt_frame(scratch(buf_pht_frame_, n * M), n, M);  // P~ H~^T (deferred resets pending)
   Eigen::Matrix<double, M, M> S;
-  innovation(m, PHt, S);
+  innovation(m, PHt, S, &PHt_frame);
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
   if (!passes_gate(m, llt, result)) return count(channel, result, 0.0);
   Eigen::MatrixXd& P = state_.covariance();
@@ -489,7 +541,9 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     } else if (U_.cols() < u_cols_ + M) {
       U_.conservativeResize(Eigen::NoChange, std::max<Eigen::Index>(2 * U_.cols(), u_cols_ + M));
     }
-    U_.middleCols(u_cols_, M).noalias() = PHt.lazyProduct(L_inv.transpose());
+    // In G's frame (deferred resets): P~ <- P~ - W~ W~^T with W~ = P~ H~^T L^-T.
+    const NxM<M>& PHt_u = pending_resets_.empty() ? PHt : PHt_frame;
+    U_.middleCols(u_cols_, M).noalias() = PHt_u.lazyProduct(L_inv.transpose());
     u_cols_ += M;
   } else if (form_ == UpdateForm::kSymmetricDowndate) {
     // W = P H^T L^-T  ->  P - W W^T == P - K S K^T == (I - K H) P.
@@ -509,8 +563,9 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     P.noalias() += K * m.noise * K.transpose();
     P = 0.5 * (P + P.transpose()).eval();
   }
-  inject_and_reset(dx_, measured, m.block_count());
-  if (u_cols_ == 0) check_diagonal();  // with downdates pending, at the flush
+  inject_and_reset(dx_, measured, m.block_count(),
+                   deferred_ && scope == UpdateScope::kFull && form_ == UpdateForm::kSymmetricDowndate);
+  if (u_cols_ == 0 && pending_resets_.empty()) check_diagonal();  // with downdates or resets pending, at the flush
   return count(channel, result, result.chi2);
 }
 

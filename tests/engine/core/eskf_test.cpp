@@ -989,6 +989,7 @@ TEST(EskfDeferred, SameDecisionsStateAndCovarianceAsSequentialUpdates) {
   EXPECT_EQ(def.stats(c3d).rejected_gate, 1u);
   EXPECT_EQ(seq.stats(c3s).rejected_gate, 1u);
   EXPECT_GT(def.deferred_rank(), 20);  // 3 x 3 + 4 x 2 + 4 x 1 accepted rows pending
+  EXPECT_EQ(def.deferred_resets(), 4);  // every orientation was corrected: its reset is pending in G
   EXPECT_LT(max_abs(seq.state().minus(def.state())), 1e-12);
   // A local update flushes first (it downdates the measured rows of the real P).
   Measurement<3> local;
