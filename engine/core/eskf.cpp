@@ -220,12 +220,193 @@ void Filter::flush_deferred() {
   check_diagonal();
 }
 
+namespace {
+
+// dst = Fa * (dst * Fb^T) for a w_a x w_b block of P (either F may be null: the identity).
+//
+// The body's 12-wide sensor spans take a tiled path: F on 3 x 3 tiles, each zero, the identity or general (a
+// sensor's transition has 6 general tiles of 16, 4 identities), so each pair costs the general tiles' 3 x 3 x 12
+// products and the identities' copies: 2.7x fewer multiply-adds than the dense 12 x 12 x 12 products.
+enum TileKind : unsigned char { kZero = 0, kIdentity = 1, kGeneral = 2 };
+
+void tile_kinds(const double* F, unsigned char* kinds) {  // 12 x 12, column-major; kinds[4 * I + K] for tile (I, K)
+  const Eigen::Map<const Eigen::Matrix<double, 12, 12>> Fm(F);
+  for (int I = 0; I < 4; ++I) {
+    for (int K = 0; K < 4; ++K) {
+      const Eigen::Matrix3d t = Fm.block<3, 3>(3 * I, 3 * K);
+      kinds[4 * I + K] = t.isZero(0.0) ? kZero : (t == Eigen::Matrix3d::Identity() ? kIdentity : kGeneral);
+    }
+  }
+}
+
+void span_pair_tiled(Eigen::Block<Eigen::MatrixXd> dst, const double* Fa, const unsigned char* ka, const double* Fb,
+                     const unsigned char* kb) {
+  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  Mat12 M = dst;
+  if (Fb) {  // M = P Fb^T: column tile J = sum over K of P's column tile K times Fb(J, K)^T
+    const Eigen::Map<const Mat12> Fbm(Fb);
+    const Mat12 X = M;
+    for (int J = 0; J < 4; ++J) {
+      auto out = M.middleCols<3>(3 * J);
+      out.setZero();
+      for (int K = 0; K < 4; ++K) {
+        const unsigned char k = kb[4 * J + K];
+        if (k == kIdentity) out += X.middleCols<3>(3 * K);
+        else if (k == kGeneral) out += X.middleCols<3>(3 * K).lazyProduct(Fbm.block<3, 3>(3 * J, 3 * K).transpose());
+      }
+    }
+  }
+  if (Fa) {  // dst = Fa M: row tile I = sum over K of Fa(I, K) times M's row tile K
+    const Eigen::Map<const Mat12> Fam(Fa);
+    for (int I = 0; I < 4; ++I) {
+      Eigen::Matrix<double, 3, 12> out = Eigen::Matrix<double, 3, 12>::Zero();
+      for (int K = 0; K < 4; ++K) {
+        const unsigned char k = ka[4 * I + K];
+        if (k == kIdentity) out += M.middleRows<3>(3 * K);
+        else if (k == kGeneral) out += Fam.block<3, 3>(3 * I, 3 * K).lazyProduct(M.middleRows<3>(3 * K));
+      }
+      dst.middleRows<3>(3 * I) = out;
+    }
+  } else {
+    dst = M;
+  }
+}
+
+void span_pair(Eigen::Block<Eigen::MatrixXd> dst, const double* Fa, const unsigned char* ka, const double* Fb,
+               const unsigned char* kb, Eigen::MatrixXd& tmp) {
+  const Eigen::Index wa = dst.rows(), wb = dst.cols();
+  if (wa == 12 && wb == 12) return span_pair_tiled(dst, Fa, ka, Fb, kb);
+  if (Fb) {
+    tmp.resize(wa, wb);
+    tmp.noalias() = dst * Eigen::Map<const Eigen::MatrixXd>(Fb, wb, wb).transpose();
+    dst = tmp;
+  }
+  if (Fa) {
+    tmp.resize(wa, wb);
+    tmp.noalias() = Eigen::Map<const Eigen::MatrixXd>(Fa, wa, wa) * dst;
+    dst = tmp;
+  }
+}
+
+}  // namespace
+
 void Filter::predict(const Transition& F) {
   flush_deferred();
   if (grouped()) {
     predict_grouped(F);
     return;
   }
+  if (!predict_spans(F)) predict_sparse(F);
+  for (const auto& q : F.noise()) {
+    Eigen::MatrixXd& P = state_.covariance();
+    P.block(q.row, q.col, q.rows, q.cols) += F.matrix(q);
+    if (q.row != q.col) P.block(q.col, q.row, q.cols, q.rows) += F.matrix(q).transpose();
+  }
+  check_diagonal();
+}
+
+bool Filter::predict_spans(const Transition& F) {
+  Eigen::MatrixXd& P = state_.covariance();
+  const int n = static_cast<int>(P.rows());
+  const auto& entries = F.entries();
+  // Spans: each entry couples its row and column blocks, so both lie in one span of F's block-diagonal form; the
+  // ranges [min, max) of the entries, merged where they overlap, are the spans (F is dense inside a span and the
+  // identity between spans). A body's sensors are 12-wide spans.
+  spans_.clear();
+  for (const auto& e : entries) {
+    spans_.push_back(Span{std::min(e.row, e.col), std::max(e.row + e.rows, e.col + e.cols), 0});
+  }
+  std::sort(spans_.begin(), spans_.end(), [](const Span& a, const Span& b) { return a.lo < b.lo; });
+  std::size_t merged = 0;
+  for (std::size_t i = 0; i < spans_.size(); ++i) {
+    if (merged > 0 && spans_[i].lo < spans_[merged - 1].hi) {
+      spans_[merged - 1].hi = std::max(spans_[merged - 1].hi, spans_[i].hi);
+    } else {
+      spans_[merged++] = spans_[i];
+    }
+  }
+  spans_.resize(merged);
+  for (const Span& sp : spans_) {
+    if (sp.hi - sp.lo > kMaxDenseSpan) return false;  // a wide coupling: the sparse algorithm
+  }
+  // Each span's dense F (column-major w x w, the identity where no entry is set; an entry on the diagonal replaces
+  // the identity, a second one adds, as the Transition's definition).
+  std::size_t size = 0;
+  for (Span& sp : spans_) {
+    sp.data = size;
+    size += static_cast<std::size_t>(sp.hi - sp.lo) * static_cast<std::size_t>(sp.hi - sp.lo);
+  }
+  span_F_.assign(size, 0.0);
+  diag_set_.assign(static_cast<std::size_t>(n), 0);
+  const auto span_of = [&](int index) {
+    const auto it = std::upper_bound(spans_.begin(), spans_.end(), index,
+                                     [](int i, const Span& sp) { return i < sp.lo; });
+    return static_cast<std::size_t>(it - spans_.begin()) - 1;
+  };
+  for (const Span& sp : spans_) {
+    const int w = sp.hi - sp.lo;
+    for (int i = 0; i < w; ++i) span_F_[sp.data + static_cast<std::size_t>(i * w + i)] = 1.0;
+  }
+  for (const auto& e : entries) {
+    const Span& sp = spans_[span_of(e.row)];
+    const int w = sp.hi - sp.lo;
+    Eigen::Map<Eigen::MatrixXd> Fs(span_F_.data() + sp.data, w, w);
+    auto blk = Fs.block(e.row - sp.lo, e.col - sp.lo, e.rows, e.cols);
+    if (e.row == e.col && !diag_set_[static_cast<std::size_t>(e.row)]) {
+      blk = F.matrix(e);
+      diag_set_[static_cast<std::size_t>(e.row)] = 1;
+    } else {
+      blk += F.matrix(e);
+    }
+  }
+  // Segments: the spans and the gaps between them (F = I on a gap), in order over [0, n).
+  segments_.clear();
+  int at = 0;
+  for (std::size_t k = 0; k < spans_.size(); ++k) {
+    if (spans_[k].lo > at) segments_.push_back(Segment{at, spans_[k].lo - at, -1});
+    segments_.push_back(Segment{spans_[k].lo, spans_[k].hi - spans_[k].lo, static_cast<int>(k)});
+    at = spans_[k].hi;
+  }
+  if (at < n) segments_.push_back(Segment{at, n - at, -1});
+  span_tiles_.assign(16 * spans_.size(), kGeneral);
+  for (std::size_t k = 0; k < spans_.size(); ++k) {
+    if (spans_[k].hi - spans_[k].lo == 12) tile_kinds(span_F_.data() + spans_[k].data, span_tiles_.data() + 16 * k);
+  }
+  const auto F_of = [&](const Segment& sg) -> const double* {
+    return sg.span < 0 ? nullptr : span_F_.data() + spans_[static_cast<std::size_t>(sg.span)].data;
+  };
+  const auto tiles_of = [&](const Segment& sg) -> const unsigned char* {
+    return sg.span < 0 ? nullptr : span_tiles_.data() + 16 * static_cast<std::size_t>(sg.span);
+  };
+  // P' = F P F^T on the lower triangle of segment pairs: P'_ab = F_a P_ab F_b^T (F_a = I on a gap; gap-gap pairs
+  // are unchanged), then the upper triangle as its mirror, so P' is exactly symmetric. Half the products of the
+  // whole matrix, each a small dense one (12 x 12 tiled for a body) instead of one strided 3 x 3 kernel per entry.
+  for (std::size_t b = 0; b < segments_.size(); ++b) {
+    const Segment& sb = segments_[b];
+    for (std::size_t a = b; a < segments_.size(); ++a) {
+      const Segment& sa = segments_[a];
+      if (sa.span < 0 && sb.span < 0) continue;
+      span_pair(P.block(sa.offset, sb.offset, sa.dim, sb.dim), F_of(sa), tiles_of(sa), F_of(sb), tiles_of(sb),
+                span_tmp_);
+    }
+  }
+  for (std::size_t b = 0; b < segments_.size(); ++b) {
+    const Segment& sb = segments_[b];
+    for (std::size_t a = b + 1; a < segments_.size(); ++a) {
+      const Segment& sa = segments_[a];
+      if (sa.span < 0 && sb.span < 0) continue;
+      P.block(sb.offset, sa.offset, sb.dim, sa.dim) = P.block(sa.offset, sb.offset, sa.dim, sb.dim).transpose();
+    }
+    if (sb.span >= 0) {  // the diagonal block: its upper triangle from its lower
+      for (int j = 1; j < sb.dim; ++j) {
+        for (int i = 0; i < j; ++i) P(sb.offset + i, sb.offset + j) = P(sb.offset + j, sb.offset + i);
+      }
+    }
+  }
+  return true;
+}
+
+void Filter::predict_sparse(const Transition& F) {
   Eigen::MatrixXd& P = state_.covariance();
   const int n = static_cast<int>(P.rows());
   const auto& entries = F.entries();
@@ -341,11 +522,6 @@ void Filter::predict(const Transition& F) {
     }
     for (const Touched& t : touched_) P.middleRows(t.offset, t.dim) = P.middleCols(t.offset, t.dim).transpose();
   }
-  for (const auto& q : F.noise()) {
-    P.block(q.row, q.col, q.rows, q.cols) += F.matrix(q);
-    if (q.row != q.col) P.block(q.col, q.row, q.cols, q.rows) += F.matrix(q).transpose();
-  }
-  check_diagonal();
 }
 
 void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, int n_measured, bool defer_resets) {

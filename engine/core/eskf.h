@@ -342,6 +342,25 @@ class Filter {
   void inject_and_reset(const Eigen::VectorXd& dx, const int* measured = nullptr, int n_measured = 0,
                         bool defer_resets = false);
   void predict_grouped(const Transition& F);
+  // The dense prediction: by F's block-diagonal spans (false, nothing done, when a span is wider than
+  // kMaxDenseSpan), else by the transition's entries (predict_sparse). Neither adds Q.
+  bool predict_spans(const Transition& F);
+  void predict_sparse(const Transition& F);
+  static constexpr int kMaxDenseSpan = 48;
+  struct Span {
+    int lo, hi;        // error indices [lo, hi)
+    std::size_t data;  // offset of its dense F in span_F_
+  };
+  struct Segment {
+    int offset, dim;
+    int span;  // index into spans_, or -1 for a gap (F = I)
+  };
+  std::vector<Span> spans_;
+  std::vector<Segment> segments_;
+  std::vector<double> span_F_;
+  std::vector<unsigned char> span_tiles_;  // per 12-wide span, its 4 x 4 tiles' kinds (zero, identity, general)
+  std::vector<char> diag_set_;
+  Eigen::MatrixXd span_tmp_;
   template <int M>
   UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
   // The innovation covariance's Cholesky succeeded and chi^2 = r^T S^-1 r is within the threshold: true; else the
@@ -453,7 +472,9 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
       const auto& c = m.column(i);
       T.noalias() += U_.block(c.err_offset, 0, c.dim, u_cols_).transpose() * Hu.middleCols(c.col, c.dim).transpose();
     }
-    F.noalias() -= U_.leftCols(u_cols_) * T;
+    // One matrix-vector product per row of the measurement: Eigen's GEMM would pack all of U (N x k) for an
+    // N x k x M product with M <= 3, at every update.
+    for (int j = 0; j < M; ++j) F.col(j).noalias() -= U_.leftCols(u_cols_) * T.col(j);
   }
   if (framed) {
     PHt = F;

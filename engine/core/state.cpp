@@ -55,10 +55,14 @@ void State::set_quat(BlockRef<So3> b, const math::Quat& q) {
 void State::plus(const Eigen::VectorXd& dx) {
   for (const BlockInfo& b : blocks_) {
     if (b.is_so3) {
-      const double* q = nominal_.data() + b.nom_offset;
+      double* q = nominal_.data() + b.nom_offset;
+      // boxplus, normalised once (set_quat would normalise its already unit result again).
       const math::Quat qn =
           math::boxplus(math::Quat(q[0], q[1], q[2], q[3]), dx.segment<3>(b.err_offset));
-      set_quat(BlockRef<So3>{0, b.err_offset, b.nom_offset}, qn);
+      q[0] = qn.w();
+      q[1] = qn.x();
+      q[2] = qn.y();
+      q[3] = qn.z();
     } else {
       nominal_.segment(b.nom_offset, b.nom_dim) += dx.segment(b.err_offset, b.err_dim);
     }

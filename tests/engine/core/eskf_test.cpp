@@ -350,6 +350,75 @@ TEST(EskfPredict, SparseTransitionEqualsDenseFPFtPlusQInAnyOrder) {
   EXPECT_EQ(f.state().covariance(), s0.covariance());
 }
 
+// The dense prediction works on F's block-diagonal spans (the ranges its entries couple) and the gaps between them
+// (F = I there), with a fixed-size path for 12-wide spans (a body's sensor) and the entry-by-entry algorithm when a
+// span is wider than the dense limit. Every case must be F P F^T + Q, exactly symmetric.
+TEST(EskfPredict, SpansGapsAndWideCouplingsEqualDenseFPFt) {
+  std::mt19937 rng(202);
+  State s0;
+  const auto g0 = s0.add_vector<2>("g0", Eigen::Vector2d::Zero(), 1.0);  // gap before the first span
+  std::vector<BlockRef<So3>> q;
+  std::vector<BlockRef<Rn<3>>> p, v, bg;
+  for (int i = 0; i < 3; ++i) {  // three 12-wide spans: q, p, v, bg as a body's sensor
+    q.push_back(s0.add_so3(indexed("q", i), random_quat(rng), 0.1));
+    p.push_back(s0.add_vector<3>(indexed("p", i), Vec3::Zero(), 1.0));
+    v.push_back(s0.add_vector<3>(indexed("v", i), Vec3::Zero(), 1.0));
+    bg.push_back(s0.add_vector<3>(indexed("bg", i), Vec3::Zero(), 1.0));
+  }
+  const auto g1 = s0.add_scalar("g1", 0.0, 1.0);  // gap between spans (noise only)
+  const auto cp = s0.add_vector<3>("cp", Vec3::Zero(), 1.0);  // a 6-wide span: cp <- cv
+  const auto cv = s0.add_vector<3>("cv", Vec3::Zero(), 1.0);
+  const auto g2 = s0.add_vector<6>("g2", Eigen::Matrix<double, 6, 1>::Zero(), 1.0);  // gap at the end
+  const int n = s0.error_dim();
+  s0.covariance() = random_spd(n, rng);
+  MatrixXd F = MatrixXd::Identity(n, n), Q = MatrixXd::Zero(n, n);
+  Transition tr;
+  const auto set3 = [&](auto row, auto col, bool replace_diagonal) {
+    const Mat3 m = replace_diagonal ? Mat3(Mat3::Identity() + Mat3(random_matrix(3, 3, rng, 0.1)))
+                                    : Mat3(random_matrix(3, 3, rng, 0.2));
+    tr.set(row, col, m);
+    F.block<3, 3>(row.err_offset, col.err_offset) = m;
+  };
+  for (int i = 0; i < 3; ++i) {
+    set3(q[i], q[i], true);
+    set3(q[i], bg[i], false);
+    set3(p[i], q[i], false);
+    set3(p[i], v[i], false);
+    set3(p[i], bg[i], false);
+    set3(v[i], q[i], false);
+    if (i != 1) set3(v[i], v[i], true);  // span 1 keeps the identity on v
+  }
+  set3(cp, cv, false);
+  const Mat3 Qp = 0.01 * random_spd(3, rng);
+  tr.add_noise(p[1], p[1], Qp);
+  Q.block<3, 3>(p[1].err_offset, p[1].err_offset) += Qp;
+  tr.add_noise(g1, 0.3);
+  Q(g1.err_offset, g1.err_offset) += 0.3;
+  tr.add_noise(g2, 0.2);
+  Q.block<6, 6>(g2.err_offset, g2.err_offset) += 0.2 * Eigen::Matrix<double, 6, 6>::Identity();
+  ASSERT_EQ(g0.err_offset, 0);
+  ASSERT_EQ(n, 51);
+  {
+    Filter f(s0);
+    f.predict(tr);
+    const MatrixXd expected = F * s0.covariance() * F.transpose() + Q;
+    EXPECT_LT(max_abs(f.state().covariance() - expected), 1e-12);
+    EXPECT_EQ(f.state().covariance(), f.state().covariance().transpose());
+  }
+  // A coupling from the first span's orientation to the end's gap: one span [2, 51), 49 wide, beyond the dense
+  // limit (48): the entry-by-entry algorithm.
+  const Eigen::Matrix<double, 3, 6> Fqg = random_matrix(3, 6, rng, 0.2);
+  tr.set(q[0], g2, Fqg);
+  F.block<3, 6>(q[0].err_offset, g2.err_offset) = Fqg;
+  {
+    Filter f(s0);
+    f.predict(tr);
+    const MatrixXd expected = F * s0.covariance() * F.transpose() + Q;
+    EXPECT_LT(max_abs(f.state().covariance() - expected), 1e-12);
+    EXPECT_EQ(f.state().covariance(), f.state().covariance().transpose());
+  }
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // (3)-(5) Gating and safety: rejected measurements leave the state untouched and are counted
 // ---------------------------------------------------------------------------------------------------------------
