@@ -17,7 +17,9 @@
 // orientations it does not measure.
 //
 // Numerical safety (the covariance stays symmetric positive semi-definite):
-//   1. Prediction: F P F^T + Q with Q >= 0; the touched rows/columns are re-symmetrised.
+//   1. Prediction: F P F^T + Q with Q >= 0, computed on the lower triangle of F's block-diagonal spans (the ranges
+//      its entries couple; a body's sensor is one 12-wide span) and mirrored, so P' is exactly symmetric; a
+//      coupling wider than kMaxDenseSpan falls back to the entry-by-entry product (touched rows re-symmetrised).
 //   2. Update, default (UpdateForm::kSymmetricDowndate): P <- P - W W^T with W = P H^T L^-T and S = L L^T
 //      (Cholesky). This is algebraically the Kalman posterior (I - K H) P, computed as an exactly symmetric rank-M
 //      downdate. A non-positive-definite S (Cholesky fails) rejects the measurement instead of corrupting P.
