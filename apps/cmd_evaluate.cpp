@@ -122,12 +122,13 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
     }
   }
   fmt::print("\nSUMMARY orientation {} deg (heading {}, inclination {}), position {} m (relative {} m), joint angles "
-             "{} deg, drift {} % at the end / {} % mean over {} m, CoM {} m ({})\n",
+             "{} deg, drift {} % at the end / {} % mean over {} m, CoM {} m ({}), vertical drift {} cm/min\n",
              cell(r.orientation_total_rmse_deg, 3, 0), cell(r.orientation_heading_rmse_deg, 3, 0),
              cell(r.orientation_inclination_rmse_deg, 3, 0), cell(r.position_rmse_m, 4, 0),
              cell(r.relative_position_rmse_m, 4, 0), cell(r.joint_angle_rmse_deg, 3, 0),
              cell(r.drift_end_percent, 3, 0), cell(r.drift_mean_percent, 3, 0), cell(r.root_path_length_m, 2, 0),
-             cell(r.com_rmse_m, 4, 0), r.com_source.empty() ? "not scored" : r.com_source);
+             cell(r.com_rmse_m, 4, 0), r.com_source.empty() ? "not scored" : r.com_source,
+             cell(r.vertical_drift_cm_per_min, 2, 0));
   // The segments that carry a sensor (the truth's suit): what the engine measures, as against what the model infers
   // (spine, neck, toes).
   nlohmann::json sensored = nullptr;

@@ -20,6 +20,8 @@ using Eigen::Vector3d;
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 constexpr double kMinPathM = 1e-3;  // below this the drift percentages are undefined
+// s: a slope over less than this is dominated by the step-to-step height error (a stride's heave), not drift
+constexpr double kMinVerticalDriftWindowS = 5.0;
 
 // Sum of squares, maximum and count of one error series.
 struct Accumulator {
@@ -179,6 +181,8 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
   std::vector<std::array<Accumulator, 3>> acc_joint(joints.size());
   Accumulator pool_total, pool_heading, pool_incl, pool_pos, pool_rel, pool_joint, acc_com, acc_drift;
   double path = 0.0, last_drift = kNaN;
+  // Height error against time, for the vertical drift's least-squares line (times relative to the first sample).
+  double vz_n = 0.0, vz_st = 0.0, vz_se = 0.0, vz_stt = 0.0, vz_ste = 0.0, vz_t0 = kNaN, vz_t1 = kNaN;
   bool have_prev_root = false;
   Vector3d prev_root = Vector3d::Zero();
   model::PoseData pose_t(model), pose_e(model);
@@ -264,6 +268,17 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
       acc_drift.add(d);
       last_drift = d;
       if (have_prev_root) path += (root_t - prev_root).head<2>().norm();
+      const double ez = root_e.z() - root_t.z();
+      if (std::isfinite(ez)) {
+        if (!std::isfinite(vz_t0)) vz_t0 = t.seconds();
+        const double tr = t.seconds() - vz_t0;
+        vz_t1 = tr;
+        vz_n += 1.0;
+        vz_st += tr;
+        vz_se += ez;
+        vz_stt += tr * tr;
+        vz_ste += tr * ez;
+      }
       prev_root = root_t;
       have_prev_root = true;
     }
@@ -331,6 +346,15 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
       out.drift_mean_percent = 100.0 * out.root_mean_error_m / path;
     } else {
       out.notes.push_back(fmt::format("the truth root travels {:.4f} m horizontally: no drift percentage", path));
+    }
+    const double den = vz_n * vz_stt - vz_st * vz_st;
+    if (vz_n >= 2.0 && vz_t1 >= kMinVerticalDriftWindowS && den > 0.0) {
+      const double slope = (vz_n * vz_ste - vz_st * vz_se) / den;  // m/s
+      out.vertical_drift_cm_per_min = 100.0 * 60.0 * slope;
+      out.vertical_drift_change_m = slope * vz_t1;
+    } else {
+      out.notes.push_back(fmt::format("{:.1f} s of scored root heights (< {:.0f} s): no vertical drift",
+                                      std::isfinite(vz_t1) ? vz_t1 : 0.0, kMinVerticalDriftWindowS));
     }
   }
   out.com_rmse_m = acc_com.rmse();
@@ -404,7 +428,9 @@ nlohmann::json to_json(const BodyMetrics& m) {
         {"end_error_m", num(m.root_end_error_m)},
         {"mean_error_m", num(m.root_mean_error_m)},
         {"end_percent", num(m.drift_end_percent)},
-        {"mean_percent", num(m.drift_mean_percent)}}},
+        {"mean_percent", num(m.drift_mean_percent)},
+        {"vertical_cm_per_min", num(m.vertical_drift_cm_per_min)},
+        {"vertical_change_m", num(m.vertical_drift_change_m)}}},
       {"centre_of_mass", {{"source", m.com_source}, {"rmse_m", num(m.com_rmse_m)}, {"max_m", num(m.com_max_m)}}},
       {"contacts", m.contacts.empty() ? nlohmann::json(nullptr) : counts(m.contacts_overall)}};
   j["notes"] = m.notes;

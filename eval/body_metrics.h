@@ -116,6 +116,12 @@ struct BodyMetrics {
   double root_mean_error_m = kNaN;  // horizontal
   double drift_end_percent = kNaN;
   double drift_mean_percent = kNaN;
+  // Vertical drift of the root (issue 4's flat-floor target, <= 2 cm per minute): the least-squares slope of its
+  // height error (estimate - truth; a constant offset, the calibration's standing height, does not count) against
+  // time over the scored samples, and that fit's change over the window. NaN (with a note) below
+  // kMinVerticalDriftWindowS of scored time.
+  double vertical_drift_cm_per_min = kNaN;
+  double vertical_drift_change_m = kNaN;
 
   // Centre of mass.
   std::string com_source;  // "files", "model" or "" (not scored)

@@ -184,6 +184,35 @@ TEST(BodyMetrics, DriftIsAPercentageOfTheDistanceTravelled) {
   EXPECT_NEAR(j["summary"]["drift"]["end_percent"].get<double>(), 1.0, 1e-10);
 }
 
+// Vertical drift: a height error of 3 cm plus 1.5 cm per minute (with a +-1 cm heave that has no slope)
+// over the 100 s walk gives 1.5 cm/min and 2.5 cm of change; the constant 3 cm (a standing-height error) is not
+// drift. A window shorter than 5 s gives no figure and says so.
+TEST(BodyMetrics, VerticalDriftIsTheSlopeOfTheHeightError) {
+  io::BodyKinematics est = truth();
+  for (int k = 0; k < est.sample_count(); ++k) {
+    const double t = 0.1 * k;
+    // The heave, cos(2 pi t / 10 s), is even about the window's middle (50 s), so it has no slope (a sine would
+    // have one: -0.1 cm/min here).
+    const double dz = 0.03 + 0.015 / 60.0 * t + 0.01 * std::cos(2.0 * std::numbers::pi * t / 10.0);
+    for (int i = 0; i < est.segment_count(); ++i) est.p_G[est.index(k, i)].z() += dz;
+  }
+  const BodyMetrics m = evaluate_body(truth(), est, human23(), all());
+  EXPECT_NEAR(m.vertical_drift_cm_per_min, 1.5, 1e-9);
+  EXPECT_NEAR(m.vertical_drift_change_m, 0.025, 1e-11);
+  EXPECT_NEAR(to_json(m)["summary"]["drift"]["vertical_cm_per_min"].get<double>(), 1.5, 0.01);
+  // Truth against itself: none.
+  EXPECT_NEAR(evaluate_body(truth(), truth(), human23(), all()).vertical_drift_cm_per_min, 0.0, 1e-9);
+  // 4 s of scored samples: no figure, a note.
+  io::BodyKinematics shortest = est;
+  shortest.resize(41, false);
+  shortest.events.clear();
+  const BodyMetrics s = evaluate_body(truth(), shortest, human23(), all());
+  EXPECT_TRUE(std::isnan(s.vertical_drift_cm_per_min));
+  bool noted = false;
+  for (const std::string& n : s.notes) noted |= n.find("no vertical drift") != std::string::npos;
+  EXPECT_TRUE(noted);
+}
+
 // Contacts with known counts. Truth: right heel on in samples 0-9, 20-29, ... (501 of 1001), left heel the rest.
 // Estimate: right heel always on (FP = the 500 off samples), left heel never (FN = its 500 on samples).
 TEST(BodyMetrics, ContactPrecisionAndRecall) {

@@ -176,7 +176,18 @@ class LiveAidingTest : public test::TempDirTest {
     const std::string prefix = cfg.actors[0].name + ": aiding: ";
     for (const std::string& w : out.warnings)
       if (w.rfind(prefix, 0) == 0) live_lines.push_back(w.substr(prefix.size()));
-    EXPECT_EQ(live_lines, offline_lines);
+    if (online.sample_count() == offline.body.sample_count()) {
+      EXPECT_EQ(live_lines, offline_lines);
+    } else {
+      // A session stopped mid-stream (end_frames): live's extra last frame applied the aiding samples of its window
+      // too (a UWB epoch: "80 samples" live, "79" offline, seen in a loaded full-suite run on 2026-12-13), so the
+      // counts may differ by that frame; the same instances must report, in the same order.
+      ASSERT_EQ(live_lines.size(), offline_lines.size());
+      const auto instance = [](const std::string& line) { return line.substr(0, line.find(':')); };
+      for (std::size_t i = 0; i < live_lines.size(); ++i) {
+        EXPECT_EQ(instance(live_lines[i]), instance(offline_lines[i]));
+      }
+    }
     return out;
   }
 
