@@ -76,8 +76,10 @@ const config::Schema<ContactDetectorParams>& contact_detector_schema() {
                kNonNegative)
           .add("floor_tolerance_m", &P::floor_tolerance_m, "m",
                "flat_floor: height of the lowest site above the floor with likelihood 1/2", kPositive)
-          .add("floor_tau_s", &P::floor_tau_s, "s", "flat_floor: time constant of the floor estimate during contacts",
-               kPositive)
+          .add("floor_tau_s", &P::floor_tau_s, "s",
+               "flat_floor: 0 keeps the floor at the first contact's height; > 0 lets it follow the sites in contact "
+               "with this time constant",
+               kNonNegative)
           .add("max_slip_m", &P::max_slip_m, "m", "a contact ends when its site is this far from the contact point",
                kPositive)
           .add("surface_height_m", &P::surface_height_m, "m", "height: z of the surface in G (required there)")
@@ -550,8 +552,10 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
       }
     }
   }
-  // The floor follows the sites in contact slowly (first-order, time constant floor_tau_s).
-  if (floor_m_ && z_count > 0) {
+  // floor_tau_s > 0: the floor follows the sites in contact slowly (first-order). Not by default: the sites'
+  // heights are the filter's estimate, so a floor that follows them lets the whole body sink with it (measured on a
+  // 76 s looped walk: -11 cm per minute with 10 s, -0.1 with a fixed floor).
+  if (floor_m_ && z_count > 0 && p.floor_tau_s > 0.0) {
     const double alpha = std::min(1.0, dt / p.floor_tau_s);
     *floor_m_ += alpha * (z_sum / z_count - *floor_m_);
   }

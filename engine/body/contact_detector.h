@@ -85,7 +85,10 @@ struct ContactDetectorParams {
   double height_scale_m = 0.04;         // m, flat_floor: L = 1/2 this far above the lowest site
   double band_m = 0.06;                 // m, flat_floor: only sites within this of the lowest can be in contact
   double floor_tolerance_m = 0.10;      // m, flat_floor: L = 1/2 when the lowest site is this far above the floor
-  double floor_tau_s = 10.0;            // s, flat_floor: time constant of the floor estimate during contacts
+  // s, flat_floor: 0 (the default) keeps the floor at the first contact's height (a flat, level floor: the
+  // filter's height updates then hold the body's absolute height); > 0 lets the floor follow the mean height of the
+  // sites in contact with this time constant (a floor that is not quite level), at the price of vertical drift.
+  double floor_tau_s = 0.0;
   double max_slip_m = 0.10;             // m, a contact ends when the site is this far from its contact point
   double surface_height_m = 0.0;        // m, height scenario: z of the surface in G (required there)
   double surface_tolerance_m = 0.05;    // m, height and point scenarios: L = 1/2 this far from the surface/point

@@ -251,6 +251,26 @@ TEST(ContactDetector, WalkWithHeightDriftAndVelocityNoise) {
   EXPECT_LT(*r.floor_m, *truth.floor_m + 0.05 + 0.005);
 }
 
+// The floor of flat_floor: fixed at the first contact's height by default, whatever the estimate's height does (the
+// estimate drifts 5 cm up here); with floor_tau_s > 0 it follows the sites in contact.
+TEST(ContactDetector, TheFloorIsFixedByDefaultAndFollowsOnlyWithATimeConstant) {
+  Perturbation p;
+  p.height_drift_m = 0.05;
+  const WalkRun exact = run_walk();
+  const WalkRun fixed = run_walk(p);
+  ASSERT_TRUE(exact.floor_m.has_value());
+  ASSERT_TRUE(fixed.floor_m.has_value());
+  EXPECT_NEAR(*fixed.floor_m, *exact.floor_m, 1e-9);  // the first contact is at t = 0, before any drift
+  ContactDetectorConfig follow_config;
+  follow_config.params.floor_tau_s = 10.0;
+  const WalkRun follow = run_walk(p, follow_config);
+  ASSERT_TRUE(follow.floor_m.has_value());
+  // Over the ~6 s clip a 10 s time constant follows a quarter of the 5 cm ramp: clearly above the fixed floor,
+  // below the drifted height.
+  EXPECT_GT(*follow.floor_m, *fixed.floor_m + 0.005);
+  EXPECT_LT(*follow.floor_m, *fixed.floor_m + 0.05);
+}
+
 // ---- synthetic poses ------------------------------------------------------------------------------------------------
 
 TEST(ContactDetector, StandingHasAllFourFootLandmarksInContact) {
