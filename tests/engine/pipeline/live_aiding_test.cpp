@@ -12,6 +12,7 @@
 // the run (a loaded machine), reported by the status, not a numeric difference.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -182,9 +183,9 @@ class LiveAidingTest : public test::TempDirTest {
       // A session stopped mid-stream (end_frames): live's extra last frame applied the aiding samples of its window
       // too (a UWB epoch: "80 samples" live, "79" offline, seen in a loaded full-suite run on 2026-12-13), so the
       // counts may differ by that frame; the same instances must report, in the same order.
-      ASSERT_EQ(live_lines.size(), offline_lines.size());
+      EXPECT_EQ(live_lines.size(), offline_lines.size());
       const auto instance = [](const std::string& line) { return line.substr(0, line.find(':')); };
-      for (std::size_t i = 0; i < live_lines.size(); ++i) {
+      for (std::size_t i = 0; i < std::min(live_lines.size(), offline_lines.size()); ++i) {
         EXPECT_EQ(instance(live_lines[i]), instance(offline_lines[i]));
       }
     }
