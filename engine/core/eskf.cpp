@@ -103,8 +103,8 @@ void Filter::predict_grouped(const Transition& F) {
   Eigen::MatrixXd& P = state_.covariance();
   const auto group_at = [&](int offset) { return group_of_[static_cast<std::size_t>(offset)]; };
   // Bucket the entries by group (one pass; the buckets keep their storage across calls).
-  if (group_entries_.size() != groups_.size()) group_entries_.resize(groups_.size());
-  touched_groups_.clear();
+  if (ws_.group_entries.size() != groups_.size()) ws_.group_entries.resize(groups_.size());
+  ws_.touched_groups.clear();
   const auto& entries = F.entries();
   for (std::size_t k = 0; k < entries.size(); ++k) {
     const auto& e = entries[k];
@@ -112,50 +112,51 @@ void Filter::predict_grouped(const Transition& F) {
       throw std::invalid_argument("Filter::predict: a transition couples two covariance groups");
     }
     const int g = group_at(e.row);
-    if (std::find(touched_groups_.begin(), touched_groups_.end(), g) == touched_groups_.end()) {
-      touched_groups_.push_back(g);
-      group_entries_[static_cast<std::size_t>(g)].clear();
+    if (std::find(ws_.touched_groups.begin(), ws_.touched_groups.end(), g) == ws_.touched_groups.end()) {
+      ws_.touched_groups.push_back(g);
+      ws_.group_entries[static_cast<std::size_t>(g)].clear();
     }
-    group_entries_[static_cast<std::size_t>(g)].push_back(static_cast<int>(k));
+    ws_.group_entries[static_cast<std::size_t>(g)].push_back(static_cast<int>(k));
   }
   // Per touched group, P_gg <- F_g P_gg F_g^T with F_g = I except its entries: the dense algorithm of predict()
   // (rows M = F P, then columns P' = M F^T, each with the entries' fixed-size kernels) on a copy of the group's
   // block, so that the cost is that of the entries set, not of a dense dim x dim product.
-  for (int g : touched_groups_) {
+  for (int g : ws_.touched_groups) {
     const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
-    const std::vector<int>& mine = group_entries_[static_cast<std::size_t>(g)];
-    touched_.clear();
+    const std::vector<int>& mine = ws_.group_entries[static_cast<std::size_t>(g)];
+    ws_.touched.clear();
     for (int k : mine) {
       const auto& e = entries[static_cast<std::size_t>(k)];
-      auto it = std::find_if(touched_.begin(), touched_.end(), [&](const Touched& t) { return t.offset == e.row; });
-      if (it == touched_.end()) {
-        touched_.push_back(Touched{e.row, e.rows, false, 0});
-        it = touched_.end() - 1;
+      auto it = std::find_if(ws_.touched.begin(), ws_.touched.end(),
+                             [&](const Touched& t) { return t.offset == e.row; });
+      if (it == ws_.touched.end()) {
+        ws_.touched.push_back(Touched{e.row, e.rows, false, 0});
+        it = ws_.touched.end() - 1;
       }
       it->has_diag |= (e.col == e.row);
     }
-    group_P_ = P.block(G.offset, G.offset, G.dim, G.dim);
-    group_M_ = group_P_;
-    for (const Touched& t : touched_) {  // rows: M = F P
+    ws_.group_P = P.block(G.offset, G.offset, G.dim, G.dim);
+    ws_.group_M = ws_.group_P;
+    for (const Touched& t : ws_.touched) {  // rows: M = F P
       const int at = t.offset - G.offset;
-      group_M_.middleRows(at, t.dim).setZero();
+      ws_.group_M.middleRows(at, t.dim).setZero();
       for (int k : mine) {
         const auto& e = entries[static_cast<std::size_t>(k)];
-        if (e.row == t.offset) e.rows_kernel(group_M_, at, F.data(e), group_P_, e.col - G.offset);
+        if (e.row == t.offset) e.rows_kernel(ws_.group_M, at, F.data(e), ws_.group_P, e.col - G.offset);
       }
-      if (!t.has_diag) group_M_.middleRows(at, t.dim) += group_P_.middleRows(at, t.dim);
+      if (!t.has_diag) ws_.group_M.middleRows(at, t.dim) += ws_.group_P.middleRows(at, t.dim);
     }
-    group_P_ = group_M_;
-    for (const Touched& t : touched_) {  // columns: P' = M F^T
+    ws_.group_P = ws_.group_M;
+    for (const Touched& t : ws_.touched) {  // columns: P' = M F^T
       const int at = t.offset - G.offset;
-      group_P_.middleCols(at, t.dim).setZero();
+      ws_.group_P.middleCols(at, t.dim).setZero();
       for (int k : mine) {
         const auto& e = entries[static_cast<std::size_t>(k)];
-        if (e.row == t.offset) e.cols_kernel(group_P_, at, F.data(e), group_M_, e.col - G.offset);
+        if (e.row == t.offset) e.cols_kernel(ws_.group_P, at, F.data(e), ws_.group_M, e.col - G.offset);
       }
-      if (!t.has_diag) group_P_.middleCols(at, t.dim) += group_M_.middleCols(at, t.dim);
+      if (!t.has_diag) ws_.group_P.middleCols(at, t.dim) += ws_.group_M.middleCols(at, t.dim);
     }
-    P.block(G.offset, G.offset, G.dim, G.dim) = group_P_;
+    P.block(G.offset, G.offset, G.dim, G.dim) = ws_.group_P;
   }
   for (const auto& q : F.noise()) {
     if (group_at(q.row) != group_at(q.col)) {
@@ -193,12 +194,12 @@ void Filter::apply_pending_resets() {
     }
   }
   for (const PendingReset& r : pending_resets_) {
-    reset_rows_.resize(n, 3);
-    reset_rows_.noalias() = P.middleCols<3>(r.offset).lazyProduct(r.G.transpose());
-    P.middleCols<3>(r.offset) = reset_rows_;
+    ws_.reset_rows.resize(n, 3);
+    ws_.reset_rows.noalias() = P.middleCols<3>(r.offset).lazyProduct(r.G.transpose());
+    P.middleCols<3>(r.offset) = ws_.reset_rows;
   }
-  for (Eigen::Index j = 0; j < u_cols_; ++j) {  // U <- G U
-    double* col = U_.col(j).data();
+  for (Eigen::Index j = 0; j < def_.cols; ++j) {  // U <- G U
+    double* col = def_.U.col(j).data();
     for (const PendingReset& r : pending_resets_) {
       Eigen::Map<Eigen::Vector3d> x(col + r.offset);
       x = (r.G * x).eval();
@@ -209,14 +210,14 @@ void Filter::apply_pending_resets() {
 }
 
 void Filter::flush_deferred() {
-  if (u_cols_ == 0 && pending_resets_.empty()) return;
+  if (def_.cols == 0 && pending_resets_.empty()) return;
   apply_pending_resets();
   Eigen::MatrixXd& P = state_.covariance();
   // The lower triangle by the rank-k symmetric product, then mirrored: P stays exactly symmetric.
-  if (u_cols_ > 0) P.selfadjointView<Eigen::Lower>().rankUpdate(U_.leftCols(u_cols_), -1.0);
+  if (def_.cols > 0) P.selfadjointView<Eigen::Lower>().rankUpdate(def_.U.leftCols(def_.cols), -1.0);
   const Eigen::Index n = P.rows();
   for (Eigen::Index j = 1; j < n; ++j) P.col(j).head(j) = P.row(j).head(j).transpose();
-  u_cols_ = 0;
+  def_.cols = 0;
   check_diagonal();
 }
 
@@ -312,88 +313,89 @@ bool Filter::predict_spans(const Transition& F) {
   // Spans: each entry couples its row and column blocks, so both lie in one span of F's block-diagonal form; the
   // ranges [min, max) of the entries, merged where they overlap, are the spans (F is dense inside a span and the
   // identity between spans). A body's sensors are 12-wide spans.
-  spans_.clear();
+  ws_.spans.clear();
   for (const auto& e : entries) {
-    spans_.push_back(Span{std::min(e.row, e.col), std::max(e.row + e.rows, e.col + e.cols), 0});
+    ws_.spans.push_back(Span{std::min(e.row, e.col), std::max(e.row + e.rows, e.col + e.cols), 0});
   }
-  std::sort(spans_.begin(), spans_.end(), [](const Span& a, const Span& b) { return a.lo < b.lo; });
+  std::sort(ws_.spans.begin(), ws_.spans.end(), [](const Span& a, const Span& b) { return a.lo < b.lo; });
   std::size_t merged = 0;
-  for (std::size_t i = 0; i < spans_.size(); ++i) {
-    if (merged > 0 && spans_[i].lo < spans_[merged - 1].hi) {
-      spans_[merged - 1].hi = std::max(spans_[merged - 1].hi, spans_[i].hi);
+  for (std::size_t i = 0; i < ws_.spans.size(); ++i) {
+    if (merged > 0 && ws_.spans[i].lo < ws_.spans[merged - 1].hi) {
+      ws_.spans[merged - 1].hi = std::max(ws_.spans[merged - 1].hi, ws_.spans[i].hi);
     } else {
-      spans_[merged++] = spans_[i];
+      ws_.spans[merged++] = ws_.spans[i];
     }
   }
-  spans_.resize(merged);
-  for (const Span& sp : spans_) {
+  ws_.spans.resize(merged);
+  for (const Span& sp : ws_.spans) {
     if (sp.hi - sp.lo > kMaxDenseSpan) return false;  // a wide coupling: the sparse algorithm
   }
   // Each span's dense F (column-major w x w, the identity where no entry is set; an entry on the diagonal replaces
   // the identity, a second one adds, as the Transition's definition).
   std::size_t size = 0;
-  for (Span& sp : spans_) {
+  for (Span& sp : ws_.spans) {
     sp.data = size;
     size += static_cast<std::size_t>(sp.hi - sp.lo) * static_cast<std::size_t>(sp.hi - sp.lo);
   }
-  span_F_.assign(size, 0.0);
-  diag_set_.assign(static_cast<std::size_t>(n), 0);
+  ws_.span_F.assign(size, 0.0);
+  ws_.diag_set.assign(static_cast<std::size_t>(n), 0);
   const auto span_of = [&](int index) {
-    const auto it = std::upper_bound(spans_.begin(), spans_.end(), index,
+    const auto it = std::upper_bound(ws_.spans.begin(), ws_.spans.end(), index,
                                      [](int i, const Span& sp) { return i < sp.lo; });
-    return static_cast<std::size_t>(it - spans_.begin()) - 1;
+    return static_cast<std::size_t>(it - ws_.spans.begin()) - 1;
   };
-  for (const Span& sp : spans_) {
+  for (const Span& sp : ws_.spans) {
     const int w = sp.hi - sp.lo;
-    for (int i = 0; i < w; ++i) span_F_[sp.data + static_cast<std::size_t>(i * w + i)] = 1.0;
+    for (int i = 0; i < w; ++i) ws_.span_F[sp.data + static_cast<std::size_t>(i * w + i)] = 1.0;
   }
   for (const auto& e : entries) {
-    const Span& sp = spans_[span_of(e.row)];
+    const Span& sp = ws_.spans[span_of(e.row)];
     const int w = sp.hi - sp.lo;
-    Eigen::Map<Eigen::MatrixXd> Fs(span_F_.data() + sp.data, w, w);
+    Eigen::Map<Eigen::MatrixXd> Fs(ws_.span_F.data() + sp.data, w, w);
     auto blk = Fs.block(e.row - sp.lo, e.col - sp.lo, e.rows, e.cols);
-    if (e.row == e.col && !diag_set_[static_cast<std::size_t>(e.row)]) {
+    if (e.row == e.col && !ws_.diag_set[static_cast<std::size_t>(e.row)]) {
       blk = F.matrix(e);
-      diag_set_[static_cast<std::size_t>(e.row)] = 1;
+      ws_.diag_set[static_cast<std::size_t>(e.row)] = 1;
     } else {
       blk += F.matrix(e);
     }
   }
   // Segments: the spans and the gaps between them (F = I on a gap), in order over [0, n).
-  segments_.clear();
+  ws_.segments.clear();
   int at = 0;
-  for (std::size_t k = 0; k < spans_.size(); ++k) {
-    if (spans_[k].lo > at) segments_.push_back(Segment{at, spans_[k].lo - at, -1});
-    segments_.push_back(Segment{spans_[k].lo, spans_[k].hi - spans_[k].lo, static_cast<int>(k)});
-    at = spans_[k].hi;
+  for (std::size_t k = 0; k < ws_.spans.size(); ++k) {
+    if (ws_.spans[k].lo > at) ws_.segments.push_back(Segment{at, ws_.spans[k].lo - at, -1});
+    ws_.segments.push_back(Segment{ws_.spans[k].lo, ws_.spans[k].hi - ws_.spans[k].lo, static_cast<int>(k)});
+    at = ws_.spans[k].hi;
   }
-  if (at < n) segments_.push_back(Segment{at, n - at, -1});
-  span_tiles_.assign(16 * spans_.size(), kGeneral);
-  for (std::size_t k = 0; k < spans_.size(); ++k) {
-    if (spans_[k].hi - spans_[k].lo == 12) tile_kinds(span_F_.data() + spans_[k].data, span_tiles_.data() + 16 * k);
+  if (at < n) ws_.segments.push_back(Segment{at, n - at, -1});
+  ws_.span_tiles.assign(16 * ws_.spans.size(), kGeneral);
+  for (std::size_t k = 0; k < ws_.spans.size(); ++k) {
+    const Span& sp = ws_.spans[k];
+    if (sp.hi - sp.lo == 12) tile_kinds(ws_.span_F.data() + sp.data, ws_.span_tiles.data() + 16 * k);
   }
   const auto F_of = [&](const Segment& sg) -> const double* {
-    return sg.span < 0 ? nullptr : span_F_.data() + spans_[static_cast<std::size_t>(sg.span)].data;
+    return sg.span < 0 ? nullptr : ws_.span_F.data() + ws_.spans[static_cast<std::size_t>(sg.span)].data;
   };
   const auto tiles_of = [&](const Segment& sg) -> const unsigned char* {
-    return sg.span < 0 ? nullptr : span_tiles_.data() + 16 * static_cast<std::size_t>(sg.span);
+    return sg.span < 0 ? nullptr : ws_.span_tiles.data() + 16 * static_cast<std::size_t>(sg.span);
   };
   // P' = F P F^T on the lower triangle of segment pairs: P'_ab = F_a P_ab F_b^T (F_a = I on a gap; gap-gap pairs
   // are unchanged), then the upper triangle as its mirror, so P' is exactly symmetric. Half the products of the
   // whole matrix, each a small dense one (12 x 12 tiled for a body) instead of one strided 3 x 3 kernel per entry.
-  for (std::size_t b = 0; b < segments_.size(); ++b) {
-    const Segment& sb = segments_[b];
-    for (std::size_t a = b; a < segments_.size(); ++a) {
-      const Segment& sa = segments_[a];
+  for (std::size_t b = 0; b < ws_.segments.size(); ++b) {
+    const Segment& sb = ws_.segments[b];
+    for (std::size_t a = b; a < ws_.segments.size(); ++a) {
+      const Segment& sa = ws_.segments[a];
       if (sa.span < 0 && sb.span < 0) continue;
       span_pair(P.block(sa.offset, sb.offset, sa.dim, sb.dim), F_of(sa), tiles_of(sa), F_of(sb), tiles_of(sb),
-                span_tmp_);
+                ws_.span_tmp);
     }
   }
-  for (std::size_t b = 0; b < segments_.size(); ++b) {
-    const Segment& sb = segments_[b];
-    for (std::size_t a = b + 1; a < segments_.size(); ++a) {
-      const Segment& sa = segments_[a];
+  for (std::size_t b = 0; b < ws_.segments.size(); ++b) {
+    const Segment& sb = ws_.segments[b];
+    for (std::size_t a = b + 1; a < ws_.segments.size(); ++a) {
+      const Segment& sa = ws_.segments[a];
       if (sa.span < 0 && sb.span < 0) continue;
       P.block(sb.offset, sa.offset, sb.dim, sa.dim) = P.block(sa.offset, sb.offset, sa.dim, sb.dim).transpose();
     }
@@ -411,53 +413,55 @@ void Filter::predict_sparse(const Transition& F) {
   const int n = static_cast<int>(P.rows());
   const auto& entries = F.entries();
   // The distinct touched row blocks: F is the identity outside them.
-  touched_.clear();
-  touched_at_.assign(static_cast<std::size_t>(n), -1);
-  const auto touched_index = [&](int offset) { return touched_at_[static_cast<std::size_t>(offset)]; };
+  ws_.touched.clear();
+  ws_.touched_at.assign(static_cast<std::size_t>(n), -1);
+  const auto touched_index = [&](int offset) { return ws_.touched_at[static_cast<std::size_t>(offset)]; };
   for (const auto& e : entries) {
     if (touched_index(e.row) < 0) {
-      touched_at_[static_cast<std::size_t>(e.row)] = static_cast<int>(touched_.size());
-      touched_.push_back(Touched{e.row, e.rows, false, static_cast<int>(touched_.size())});
+      ws_.touched_at[static_cast<std::size_t>(e.row)] = static_cast<int>(ws_.touched.size());
+      ws_.touched.push_back(Touched{e.row, e.rows, false, static_cast<int>(ws_.touched.size())});
     }
   }
   // Each touched block's entries (CSR), so that the passes below are O(entries), not O(touched x entries).
-  entry_start_.assign(touched_.size() + 1, 0);
-  for (const auto& e : entries) ++entry_start_[static_cast<std::size_t>(touched_index(e.row)) + 1];
-  for (std::size_t i = 0; i < touched_.size(); ++i) entry_start_[i + 1] += entry_start_[i];
-  entry_list_.resize(entries.size());
+  ws_.entry_start.assign(ws_.touched.size() + 1, 0);
+  for (const auto& e : entries) ++ws_.entry_start[static_cast<std::size_t>(touched_index(e.row)) + 1];
+  for (std::size_t i = 0; i < ws_.touched.size(); ++i) ws_.entry_start[i + 1] += ws_.entry_start[i];
+  ws_.entry_list.resize(entries.size());
   {
-    std::vector<int>& fill = component_width_;  // scratch: the next free slot per touched block
-    fill.assign(entry_start_.begin(), entry_start_.end() - 1);
+    std::vector<int>& fill = ws_.component_width;  // scratch: the next free slot per touched block
+    fill.assign(ws_.entry_start.begin(), ws_.entry_start.end() - 1);
     for (std::size_t k = 0; k < entries.size(); ++k) {
-      entry_list_[static_cast<std::size_t>(fill[static_cast<std::size_t>(touched_index(entries[k].row))]++)] =
+      ws_.entry_list[static_cast<std::size_t>(fill[static_cast<std::size_t>(touched_index(entries[k].row))]++)] =
           static_cast<int>(k);
     }
   }
   const auto entries_of = [&](int ti) {
-    return std::span<const int>(entry_list_.data() + entry_start_[static_cast<std::size_t>(ti)],
-                                entry_list_.data() + entry_start_[static_cast<std::size_t>(ti) + 1]);
+    return std::span<const int>(ws_.entry_list.data() + ws_.entry_start[static_cast<std::size_t>(ti)],
+                                ws_.entry_list.data() + ws_.entry_start[static_cast<std::size_t>(ti) + 1]);
   };
   // Components: a block's new rows (columns) read the old rows (columns) of its entries' column blocks, so a touched
   // column block must be computed together with the row block that reads it (union-find on the component labels).
   // A body's sensors are independent: 17 components of 12, each done in a scratch that stays in the L1 cache,
   // instead of one touched x n scratch zeroed, filled and copied back (a third of the dense body's time before).
   const auto root = [&](int i) {
-    while (touched_[static_cast<std::size_t>(i)].component != i) i = touched_[static_cast<std::size_t>(i)].component;
+    while (ws_.touched[static_cast<std::size_t>(i)].component != i) {
+      i = ws_.touched[static_cast<std::size_t>(i)].component;
+    }
     return i;
   };
   for (const auto& e : entries) {
     const int r = touched_index(e.row);
-    if (e.row == e.col) touched_[static_cast<std::size_t>(r)].has_diag = true;
+    if (e.row == e.col) ws_.touched[static_cast<std::size_t>(r)].has_diag = true;
     const int c = touched_index(e.col);
     if (c < 0) continue;  // an untouched column block: its rows are never written
     const int a = root(r), b = root(c);
-    if (a != b) touched_[static_cast<std::size_t>(std::max(a, b))].component = std::min(a, b);
+    if (a != b) ws_.touched[static_cast<std::size_t>(std::max(a, b))].component = std::min(a, b);
   }
-  for (std::size_t i = 0; i < touched_.size(); ++i) touched_[i].component = root(static_cast<int>(i));
-  component_order_.resize(touched_.size());
-  for (std::size_t i = 0; i < touched_.size(); ++i) component_order_[i] = static_cast<int>(i);
-  std::stable_sort(component_order_.begin(), component_order_.end(), [&](int a, int b) {
-    return touched_[static_cast<std::size_t>(a)].component < touched_[static_cast<std::size_t>(b)].component;
+  for (std::size_t i = 0; i < ws_.touched.size(); ++i) ws_.touched[i].component = root(static_cast<int>(i));
+  ws_.component_order.resize(ws_.touched.size());
+  for (std::size_t i = 0; i < ws_.touched.size(); ++i) ws_.component_order[i] = static_cast<int>(i);
+  std::stable_sort(ws_.component_order.begin(), ws_.component_order.end(), [&](int a, int b) {
+    return ws_.touched[static_cast<std::size_t>(a)].component < ws_.touched[static_cast<std::size_t>(b)].component;
   });
   // P' = F P F^T, a component's column blocks at a time: X = P F^T on its columns (contiguous reads of the old P;
   // F^T couples only the component's own blocks and untouched ones), then F X (F applied to the rows of the small
@@ -465,31 +469,31 @@ void Filter::predict_sparse(const Transition& F) {
   // touched rows are then the transpose of the touched columns: that covers the untouched columns (P'[t, u] =
   // P'[u, t]^T, and P'[u, t] = (P F^T)[u, t] since F is the identity on u's rows) and makes P' exactly symmetric.
   // Every access but the last is column-wise, on the column-major P.
-  if (!touched_.empty()) {
-    std::vector<int>& width = component_width_;
-    width.assign(touched_.size(), 0);
+  if (!ws_.touched.empty()) {
+    std::vector<int>& width = ws_.component_width;
+    width.assign(ws_.touched.size(), 0);
     int widest = 0, touched_dim = 0;
-    for (const Touched& t : touched_) {
+    for (const Touched& t : ws_.touched) {
       width[static_cast<std::size_t>(t.component)] += t.dim;
       widest = std::max(widest, width[static_cast<std::size_t>(t.component)]);
       touched_dim += t.dim;
     }
-    Eigen::MatrixXd& X = scratch_cols_;  // N x widest: P F^T on one component's columns
-    Eigen::MatrixXd& Z = scratch_rows_;  // touched_dim x widest: F X on the touched rows
+    Eigen::MatrixXd& X = ws_.scratch_cols;  // N x widest: P F^T on one component's columns
+    Eigen::MatrixXd& Z = ws_.scratch_rows;  // touched_dim x widest: F X on the touched rows
     if (X.rows() != n || X.cols() != widest) X.resize(n, widest);
     if (Z.rows() != touched_dim || Z.cols() != widest) Z.resize(touched_dim, widest);
-    for (std::size_t first = 0; first < component_order_.size();) {
-      const int comp = touched_[static_cast<std::size_t>(component_order_[first])].component;
+    for (std::size_t first = 0; first < ws_.component_order.size();) {
+      const int comp = ws_.touched[static_cast<std::size_t>(ws_.component_order[first])].component;
       std::size_t last = first;
-      while (last < component_order_.size() &&
-             touched_[static_cast<std::size_t>(component_order_[last])].component == comp) {
+      while (last < ws_.component_order.size() &&
+             ws_.touched[static_cast<std::size_t>(ws_.component_order[last])].component == comp) {
         ++last;
       }
       X.setZero();
       int at = 0;
       for (std::size_t k = first; k < last; ++k) {
-        const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
-        for (const int ei : entries_of(component_order_[k])) {
+        const Touched& t = ws_.touched[static_cast<std::size_t>(ws_.component_order[k])];
+        for (const int ei : entries_of(ws_.component_order[k])) {
           const auto& e = entries[static_cast<std::size_t>(ei)];
           e.cols_kernel(X, at, F.data(e), P, e.col);
         }
@@ -498,8 +502,8 @@ void Filter::predict_sparse(const Transition& F) {
       }
       Z.setZero();
       int zat = 0;
-      for (std::size_t ri = 0; ri < touched_.size(); ++ri) {
-        const Touched& r = touched_[ri];
+      for (std::size_t ri = 0; ri < ws_.touched.size(); ++ri) {
+        const Touched& r = ws_.touched[ri];
         for (const int ei : entries_of(static_cast<int>(ri))) {
           const auto& e = entries[static_cast<std::size_t>(ei)];
           e.rows_kernel(Z, zat, F.data(e), X, e.col);
@@ -509,10 +513,10 @@ void Filter::predict_sparse(const Transition& F) {
       }
       at = 0;
       for (std::size_t k = first; k < last; ++k) {
-        const Touched& t = touched_[static_cast<std::size_t>(component_order_[k])];
+        const Touched& t = ws_.touched[static_cast<std::size_t>(ws_.component_order[k])];
         P.middleCols(t.offset, t.dim) = X.middleCols(at, t.dim);
         zat = 0;
-        for (const Touched& r : touched_) {
+        for (const Touched& r : ws_.touched) {
           P.block(r.offset, t.offset, r.dim, t.dim) = Z.block(zat, at, r.dim, t.dim);
           zat += r.dim;
         }
@@ -520,7 +524,7 @@ void Filter::predict_sparse(const Transition& F) {
       }
       first = last;
     }
-    for (const Touched& t : touched_) P.middleRows(t.offset, t.dim) = P.middleCols(t.offset, t.dim).transpose();
+    for (const Touched& t : ws_.touched) P.middleRows(t.offset, t.dim) = P.middleCols(t.offset, t.dim).transpose();
   }
 }
 
@@ -567,24 +571,24 @@ void Filter::inject_and_reset(const Eigen::VectorXd& dx, const int* measured, in
     // P <- G P G^T with G = I outside this block: the block's rows become G P_b., its diagonal block G P_bb G^T,
     // and its columns the transpose of its rows. Writing the columns as that transpose (rather than a second
     // product P_.b G^T, which rounds differently) keeps P exactly symmetric.
-    reset_rows_.resize(3, n);
-    reset_rows_.noalias() = G.lazyProduct(P.middleRows<3>(o));
-    const Eigen::Matrix3d P_bb = reset_rows_.middleCols<3>(o) * G.transpose();
-    reset_rows_.middleCols<3>(o) = 0.5 * (P_bb + P_bb.transpose());
-    P.middleRows<3>(o) = reset_rows_;
-    P.middleCols<3>(o) = reset_rows_.transpose();
+    ws_.reset_rows.resize(3, n);
+    ws_.reset_rows.noalias() = G.lazyProduct(P.middleRows<3>(o));
+    const Eigen::Matrix3d P_bb = ws_.reset_rows.middleCols<3>(o) * G.transpose();
+    ws_.reset_rows.middleCols<3>(o) = 0.5 * (P_bb + P_bb.transpose());
+    P.middleRows<3>(o) = ws_.reset_rows;
+    P.middleCols<3>(o) = ws_.reset_rows.transpose();
   }
 }
 
 void Filter::inject_and_reset_groups() {
   // The nominal state of the touched groups' blocks, as State::plus does it block by block (the other groups' error
   // is zero: their vectors would not change and their quaternions would only be renormalised).
-  for (int g : touched_groups_) {
+  for (int g : ws_.touched_groups) {
     for (int index : group_blocks_[static_cast<std::size_t>(g)]) {
       const BlockInfo& b = state_.block(index);
       if (b.is_so3) {
         const BlockRef<So3> ref{index, b.err_offset, b.nom_offset};
-        state_.set_quat(ref, math::boxplus(state_.quat(ref), dx_.segment<3>(b.err_offset)));
+        state_.set_quat(ref, math::boxplus(state_.quat(ref), ws_.dx.segment<3>(b.err_offset)));
       } else {
         add_to_vector(index, b);
       }
@@ -592,28 +596,28 @@ void Filter::inject_and_reset_groups() {
   }
   // The SO(3) reset of the touched groups' orientation blocks (inject_and_reset's grouped branch).
   Eigen::MatrixXd& P = state_.covariance();
-  for (int gi : touched_groups_) {
+  for (int gi : ws_.touched_groups) {
     const CovarianceGroup& g = groups_[static_cast<std::size_t>(gi)];
     for (int index : group_blocks_[static_cast<std::size_t>(gi)]) {
       const BlockInfo& b = state_.block(index);
       if (!b.is_so3) continue;
-      const Eigen::Vector3d d = dx_.segment<3>(b.err_offset);
+      const Eigen::Vector3d d = ws_.dx.segment<3>(b.err_offset);
       if (d.squaredNorm() < 1e-16) continue;
       const Eigen::Matrix3d Gm = Eigen::Matrix3d::Identity() - 0.5 * math::skew(d);
       const int o = b.err_offset;
-      reset_rows_.resize(3, g.dim);
-      reset_rows_.noalias() = Gm.lazyProduct(P.block(o, g.offset, 3, g.dim));
-      const Eigen::Matrix3d P_bb = reset_rows_.middleCols<3>(o - g.offset) * Gm.transpose();
-      reset_rows_.middleCols<3>(o - g.offset) = 0.5 * (P_bb + P_bb.transpose());
-      P.block(o, g.offset, 3, g.dim) = reset_rows_;
-      P.block(g.offset, o, g.dim, 3) = reset_rows_.transpose();
+      ws_.reset_rows.resize(3, g.dim);
+      ws_.reset_rows.noalias() = Gm.lazyProduct(P.block(o, g.offset, 3, g.dim));
+      const Eigen::Matrix3d P_bb = ws_.reset_rows.middleCols<3>(o - g.offset) * Gm.transpose();
+      ws_.reset_rows.middleCols<3>(o - g.offset) = 0.5 * (P_bb + P_bb.transpose());
+      P.block(o, g.offset, 3, g.dim) = ws_.reset_rows;
+      P.block(g.offset, o, g.dim, 3) = ws_.reset_rows.transpose();
     }
   }
 }
 
 void Filter::add_to_vector(int index, const BlockInfo& b) {
   const auto add = [&]<int N>(std::integral_constant<int, N>) {
-    state_.vec(BlockRef<Rn<N>>{index, b.err_offset, b.nom_offset}) += dx_.segment<N>(b.err_offset);
+    state_.vec(BlockRef<Rn<N>>{index, b.err_offset, b.nom_offset}) += ws_.dx.segment<N>(b.err_offset);
   };
   switch (b.err_dim) {
     case 1: add(std::integral_constant<int, 1>{}); break;
@@ -625,7 +629,7 @@ void Filter::add_to_vector(int index, const BlockInfo& b) {
     default: {
       // Wider vectors: State::plus on an error that is zero outside this block.
       Eigen::VectorXd dx = Eigen::VectorXd::Zero(state_.error_dim());
-      dx.segment(b.err_offset, b.err_dim) = dx_.segment(b.err_offset, b.err_dim);
+      dx.segment(b.err_offset, b.err_dim) = ws_.dx.segment(b.err_offset, b.err_dim);
       state_.plus(dx);
     }
   }
@@ -633,7 +637,7 @@ void Filter::add_to_vector(int index, const BlockInfo& b) {
 
 void Filter::check_diagonal_groups() {
   Eigen::MatrixXd& P = state_.covariance();
-  for (int gi : touched_groups_) {
+  for (int gi : ws_.touched_groups) {
     const CovarianceGroup& g = groups_[static_cast<std::size_t>(gi)];
     for (int i = g.offset; i < g.offset + g.dim; ++i) {
       const double v = P(i, i);

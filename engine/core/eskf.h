@@ -310,7 +310,7 @@ class Filter {
     deferred_ = false;
   }
   bool deferred() const { return deferred_; }
-  int deferred_rank() const { return u_cols_; }  // columns of U not yet applied
+  int deferred_rank() const { return def_.cols; }  // columns of U not yet applied
   int deferred_resets() const { return static_cast<int>(pending_resets_.size()); }  // orientation blocks of G != I
 
   // Gate, update, inject, reset. `gate` = false bypasses the gate for this call (counted as usual).
@@ -351,18 +351,12 @@ class Filter {
   static constexpr int kMaxDenseSpan = 48;
   struct Span {
     int lo, hi;        // error indices [lo, hi)
-    std::size_t data;  // offset of its dense F in span_F_
+    std::size_t data;  // offset of its dense F in ws_.span_F
   };
   struct Segment {
     int offset, dim;
-    int span;  // index into spans_, or -1 for a gap (F = I)
+    int span;  // index into ws_.spans, or -1 for a gap (F = I)
   };
-  std::vector<Span> spans_;
-  std::vector<Segment> segments_;
-  std::vector<double> span_F_;
-  std::vector<unsigned char> span_tiles_;  // per 12-wide span, its 4 x 4 tiles' kinds (zero, identity, general)
-  std::vector<char> diag_set_;
-  Eigen::MatrixXd span_tmp_;
   template <int M>
   UpdateResult update_grouped(ChannelId channel, const Measurement<M>& m, bool gate, UpdateResult result);
   // The innovation covariance's Cholesky succeeded and chi^2 = r^T S^-1 r is within the threshold: true; else the
@@ -389,13 +383,7 @@ class Filter {
   UpdateForm form_ = UpdateForm::kSymmetricDowndate;
   double reset_min_angle_ = 0.0;
   uint64_t repairs_ = 0;
-  // Scratch, sized on first use, so steady-state steps do not allocate.
-  Eigen::MatrixXd scratch_rows_, scratch_cols_;  // predict: one component's rows x n, n x its columns
-  Eigen::MatrixXd reset_rows_;                   // SO(3) reset: 3 x n
   bool deferred_ = false;
-  Eigen::MatrixXd U_;  // deferred downdates: P = P0 - U.leftCols(u_cols_) U.leftCols(u_cols_)^T
-  int u_cols_ = 0;
-  mutable std::vector<double> buf_t_, buf_reset_u_;  // U^T H^T (u_cols_ x M); a reset's G U_b (3 x u_cols_)
   // Deferred SO(3) resets: G's blocks that are not the identity (error offset and the product of the block's resets
   // since the last flush), and per error index the slot in pending_resets_ (or -1).
   struct PendingReset {
@@ -404,28 +392,73 @@ class Filter {
   };
   std::vector<PendingReset> pending_resets_;
   std::vector<int> reset_slot_;
-  mutable std::vector<double> buf_pht_frame_;
   void apply_pending_resets();  // P0 <- G P0 G^T, U <- G U, G <- I
-  mutable std::vector<double> buf_pht_, buf_k_, buf_w_;
-  Eigen::VectorXd dx_;
   struct Touched {
     int offset, dim;
     bool has_diag;
     int component;  // predict: touched blocks whose new rows read each other's old rows share a component
   };
-  std::vector<Touched> touched_;
-  std::vector<int> component_order_;  // predict scratch: touched_ indices grouped by component
-  std::vector<int> component_width_;  // predict scratch: per component label, its rows
-  std::vector<int> touched_at_;       // predict scratch: per error index, the touched_ index of its block (or -1)
-  std::vector<int> entry_start_, entry_list_;  // predict scratch: the Transition entries of each touched_ (CSR)
+  // Working storage, sized on first use so that steady-state steps do not allocate. It is not part of the
+  // filter's value: copying a filter (a checkpoint, taken every frame by the body tracker for the replay of delayed
+  // aiding) copies none of it (Workspace's copy is empty, its copy assignment keeps the destination's storage).
+  // Every user fills what it reads.
+  struct Workspace {
+    Workspace() = default;
+    Workspace(const Workspace&) {}
+    Workspace(Workspace&&) noexcept = default;
+    Workspace& operator=(const Workspace&) { return *this; }
+    Workspace& operator=(Workspace&&) noexcept = default;
+    ~Workspace() = default;
+    // predict_spans
+    std::vector<Span> spans;
+    std::vector<Segment> segments;
+    std::vector<double> span_F;
+    std::vector<unsigned char> span_tiles;  // per 12-wide span, its 4 x 4 tiles' kinds (zero, identity, general)
+    std::vector<char> diag_set;
+    Eigen::MatrixXd span_tmp;
+    // predict_sparse
+    Eigen::MatrixXd scratch_rows, scratch_cols;  // one component's rows x n, n x its columns
+    std::vector<Touched> touched;
+    std::vector<int> component_order;  // touched indices grouped by component
+    std::vector<int> component_width;  // per component label, its rows
+    std::vector<int> touched_at;       // per error index, the touched index of its block (or -1)
+    std::vector<int> entry_start, entry_list;  // the Transition entries of each touched block (CSR)
+    // predict_grouped and the grouped updates
+    std::vector<int> touched_groups;
+    std::vector<std::vector<int>> group_entries;  // per group, its Transition entries
+    Eigen::MatrixXd group_P, group_M;             // one group's P and F P
+    // updates and resets
+    Eigen::MatrixXd reset_rows;                       // SO(3) reset: 3 x n
+    std::vector<double> buf_t, buf_reset_u;           // U^T H^T (u_cols x M); a reset's G U_b (3 x u_cols)
+    std::vector<double> buf_pht_frame, buf_pht, buf_k, buf_w;
+    Eigen::VectorXd dx;
+  };
+  mutable Workspace ws_;
+  // Deferred downdates: P = P0 - U.leftCols(cols) U.leftCols(cols)^T. Part of the value while cols > 0 (inside
+  // begin_deferred / end_deferred); a copy copies those columns only and an assignment keeps the destination's
+  // capacity, so a checkpoint between frames (cols = 0) copies nothing.
+  struct DeferredFactor {
+    Eigen::MatrixXd U;
+    int cols = 0;
+    DeferredFactor() = default;
+    DeferredFactor(const DeferredFactor& o) : U(o.U.leftCols(o.cols)), cols(o.cols) {}
+    DeferredFactor(DeferredFactor&&) noexcept = default;
+    DeferredFactor& operator=(const DeferredFactor& o) {
+      if (this == &o) return *this;
+      if (U.rows() != o.U.rows() || U.cols() < o.cols) U.resize(o.U.rows(), std::max(o.U.cols(), U.cols()));
+      U.leftCols(o.cols) = o.U.leftCols(o.cols);
+      cols = o.cols;
+      return *this;
+    }
+    DeferredFactor& operator=(DeferredFactor&&) noexcept = default;
+    ~DeferredFactor() = default;
+  };
+  DeferredFactor def_;
   // Grouped covariance.
   std::vector<CovarianceGroup> groups_;
   std::vector<int> group_of_;       // per error index
-  std::vector<int> touched_groups_;  // scratch
   std::vector<std::vector<int>> group_blocks_;   // per group: its state blocks, in state order
-  std::vector<std::vector<int>> group_entries_;  // predict scratch: per group, its Transition entries
-  Eigen::MatrixXd group_P_, group_M_;            // predict scratch: one group's P and F P
-  // A grouped update's injection and checks, restricted to the touched groups (touched_groups_): the same
+  // A grouped update's injection and checks, restricted to the touched groups (ws_.touched_groups): the same
   // arithmetic as State::plus, inject_and_reset and check_diagonal on the blocks whose error is not zero.
   void inject_and_reset_groups();
   void add_to_vector(int index, const BlockInfo& b);
@@ -458,7 +491,7 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
   }
   const auto& Hu = framed ? Hf : H;
   const Eigen::Index n = PHt.rows();
-  NxM<M> F(framed ? (PHt_frame ? PHt_frame->data() : scratch(buf_pht_frame_, static_cast<size_t>(n) * M))
+  NxM<M> F(framed ? (PHt_frame ? PHt_frame->data() : scratch(ws_.buf_pht_frame, static_cast<size_t>(n) * M))
                   : PHt.data(),
            n, M);
   F.setZero();
@@ -466,17 +499,17 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
     const auto& c = m.column(i);
     c.pht(F, P, Hu, c.err_offset, c.col);
   }
-  if (u_cols_ > 0) {  // deferred downdates: P H^T = P0 H^T - U (U^T H^T), U^T H^T from the measured blocks' rows
-    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, M>> T(scratch(buf_t_, static_cast<size_t>(u_cols_) * M), u_cols_,
-                                                           M);
+  if (def_.cols > 0) {  // deferred downdates: P H^T = P0 H^T - U (U^T H^T), U^T H^T from the measured blocks' rows
+    const int k = def_.cols;
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, M>> T(scratch(ws_.buf_t, static_cast<size_t>(k) * M), k, M);
     T.setZero();
     for (int i = 0; i < m.block_count(); ++i) {
       const auto& c = m.column(i);
-      T.noalias() += U_.block(c.err_offset, 0, c.dim, u_cols_).transpose() * Hu.middleCols(c.col, c.dim).transpose();
+      T.noalias() += def_.U.block(c.err_offset, 0, c.dim, k).transpose() * Hu.middleCols(c.col, c.dim).transpose();
     }
     // One matrix-vector product per row of the measurement: Eigen's GEMM would pack all of U (N x k) for an
     // N x k x M product with M <= 3, at every update.
-    for (int j = 0; j < M; ++j) F.col(j).noalias() -= U_.leftCols(u_cols_) * T.col(j);
+    for (int j = 0; j < M; ++j) F.col(j).noalias() -= def_.U.leftCols(def_.cols) * T.col(j);
   }
   if (framed) {
     PHt = F;
@@ -495,7 +528,7 @@ void Filter::innovation(const Measurement<M>& m, NxM<M> PHt, Eigen::Matrix<doubl
 template <int M>
 double Filter::mahalanobis2(const Measurement<M>& m) const {
   const Eigen::Index n = state_.error_dim();
-  NxM<M> PHt(scratch(buf_pht_, n * M), n, M);
+  NxM<M> PHt(scratch(ws_.buf_pht, n * M), n, M);
   Eigen::Matrix<double, M, M> S;
   innovation(m, PHt, S);
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
@@ -513,13 +546,13 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     return count(channel, result, 0.0);
   }
   if (grouped()) return update_grouped(channel, m, gate, result);
-  if ((u_cols_ > 0 || !pending_resets_.empty()) &&
+  if ((def_.cols > 0 || !pending_resets_.empty()) &&
       (scope == UpdateScope::kLocal || form_ != UpdateForm::kSymmetricDowndate)) {
     flush_deferred();  // these write P itself
   }
   const Eigen::Index n = state_.error_dim();
-  NxM<M> PHt(scratch(buf_pht_, n * M), n, M);
-  NxM<M> PHt_frame(scratch(buf_pht_frame_, n * M), n, M);  // P~ H~^T (deferred resets pending)
+  NxM<M> PHt(scratch(ws_.buf_pht, n * M), n, M);
+  NxM<M> PHt_frame(scratch(ws_.buf_pht_frame, n * M), n, M);  // P~ H~^T (deferred resets pending)
   Eigen::Matrix<double, M, M> S;
   innovation(m, PHt, S, &PHt_frame);
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(S);
@@ -529,17 +562,17 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
   // S^-1 and L^-1 are M x M and fixed-size: applying them is cheaper than a triangular solve on N x M.
   const Eigen::Matrix<double, M, M> I = Eigen::Matrix<double, M, M>::Identity();
   const Eigen::Matrix<double, M, M> S_inv = llt.solve(I);
-  NxM<M> K(scratch(buf_k_, n * M), n, M);
+  NxM<M> K(scratch(ws_.buf_k, n * M), n, M);
   K.noalias() = PHt.lazyProduct(S_inv);
-  dx_.resize(n);
-  dx_.noalias() = K.lazyProduct(m.residual);
+  ws_.dx.resize(n);
+  ws_.dx.noalias() = K.lazyProduct(m.residual);
   int measured[Measurement<M>::kMaxBlocks];
   for (int i = 0; i < m.block_count(); ++i) measured[i] = m.column(i).err_offset;
   if (scope == UpdateScope::kLocal) {
     // W = P H^T L^-T; the measured blocks' rows P_b. -= W_b W^T, then their columns as the rows' transpose (the
     // measured-measured entries are in the rows already; P stays exactly symmetric).
     const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
-    NxM<M> W(scratch(buf_w_, n * M), n, M);
+    NxM<M> W(scratch(ws_.buf_w, n * M), n, M);
     W.noalias() = PHt.lazyProduct(L_inv.transpose());
     const auto first = [&](int i) {  // a block can carry two Jacobian columns: its rows are downdated once
       for (int k = 0; k < i; ++k)
@@ -558,20 +591,20 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
   } else if (form_ == UpdateForm::kSymmetricDowndate && deferred_) {
     // W = P H^T L^-T, appended to U (flush_deferred downdates P0 by U U^T).
     const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
-    if (U_.rows() != n) {
-      U_.resize(n, std::max<Eigen::Index>(64, 2 * M));
-      u_cols_ = 0;
-    } else if (U_.cols() < u_cols_ + M) {
-      U_.conservativeResize(Eigen::NoChange, std::max<Eigen::Index>(2 * U_.cols(), u_cols_ + M));
+    if (def_.U.rows() != n) {
+      def_.U.resize(n, std::max<Eigen::Index>(64, 2 * M));
+      def_.cols = 0;
+    } else if (def_.U.cols() < def_.cols + M) {
+      def_.U.conservativeResize(Eigen::NoChange, std::max<Eigen::Index>(2 * def_.U.cols(), def_.cols + M));
     }
     // In G's frame (deferred resets): P~ <- P~ - W~ W~^T with W~ = P~ H~^T L^-T.
     const NxM<M>& PHt_u = pending_resets_.empty() ? PHt : PHt_frame;
-    U_.middleCols(u_cols_, M).noalias() = PHt_u.lazyProduct(L_inv.transpose());
-    u_cols_ += M;
+    def_.U.middleCols(def_.cols, M).noalias() = PHt_u.lazyProduct(L_inv.transpose());
+    def_.cols += M;
   } else if (form_ == UpdateForm::kSymmetricDowndate) {
     // W = P H^T L^-T  ->  P - W W^T == P - K S K^T == (I - K H) P.
     const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
-    NxM<M> W(scratch(buf_w_, n * M), n, M);
+    NxM<M> W(scratch(ws_.buf_w, n * M), n, M);
     W.noalias() = PHt.lazyProduct(L_inv.transpose());
     detail::add_product(P, W, W.transpose(), -1.0);
   } else {
@@ -586,9 +619,9 @@ UpdateResult Filter::update(ChannelId channel, const Measurement<M>& m, bool gat
     P.noalias() += K * m.noise * K.transpose();
     P = 0.5 * (P + P.transpose()).eval();
   }
-  inject_and_reset(dx_, measured, m.block_count(),
+  inject_and_reset(ws_.dx, measured, m.block_count(),
                    deferred_ && scope == UpdateScope::kFull && form_ == UpdateForm::kSymmetricDowndate);
-  if (u_cols_ == 0 && pending_resets_.empty()) check_diagonal();  // with downdates or resets pending, at the flush
+  if (def_.cols == 0 && pending_resets_.empty()) check_diagonal();  // with downdates or resets pending, at the flush
   return count(channel, result, result.chi2);
 }
 
@@ -598,22 +631,22 @@ UpdateResult Filter::update_grouped(ChannelId channel, const Measurement<M>& m, 
   const Eigen::MatrixXd& Pc = state_.covariance();
   const auto& H = m.H();
   // The touched groups, each once, and the stacked rows [at, at + dim) of their error dims.
-  touched_groups_.clear();
+  ws_.touched_groups.clear();
   for (int i = 0; i < m.block_count(); ++i) {
     const int g = group_of_[static_cast<std::size_t>(m.column(i).err_offset)];
-    if (std::find(touched_groups_.begin(), touched_groups_.end(), g) == touched_groups_.end()) {
-      touched_groups_.push_back(g);
+    if (std::find(ws_.touched_groups.begin(), ws_.touched_groups.end(), g) == ws_.touched_groups.end()) {
+      ws_.touched_groups.push_back(g);
     }
   }
   int width = 0;
-  for (int g : touched_groups_) width += groups_[static_cast<std::size_t>(g)].dim;
+  for (int g : ws_.touched_groups) width += groups_[static_cast<std::size_t>(g)].dim;
   // Every product below is small (a group is ~12 wide, M <= 6): coefficient-based (lazyProduct), since Eigen's
   // blocked GEMM, which it picks from 20 summed dimensions on, costs more in packing than the product itself.
-  NxM<M> PHt(scratch(buf_pht_, static_cast<size_t>(width) * M), width, M);
+  NxM<M> PHt(scratch(ws_.buf_pht, static_cast<size_t>(width) * M), width, M);
   PHt.setZero();
   // PHt rows of group g: P_gg H_g^T (the other groups' covariance with g is zero).
   int at = 0;
-  for (int g : touched_groups_) {
+  for (int g : ws_.touched_groups) {
     const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
     for (int i = 0; i < m.block_count(); ++i) {
       const auto& c = m.column(i);
@@ -625,7 +658,7 @@ UpdateResult Filter::update_grouped(ChannelId channel, const Measurement<M>& m, 
   }
   Eigen::Matrix<double, M, M> S = m.noise;
   at = 0;
-  for (int g : touched_groups_) {
+  for (int g : ws_.touched_groups) {
     const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
     for (int i = 0; i < m.block_count(); ++i) {
       const auto& c = m.column(i);
@@ -641,19 +674,19 @@ UpdateResult Filter::update_grouped(ChannelId channel, const Measurement<M>& m, 
   const Eigen::Matrix<double, M, M> S_inv = llt.solve(I);
   const Eigen::Matrix<double, M, M> L_inv = llt.matrixL().solve(I);
   Eigen::MatrixXd& P = state_.covariance();
-  if (dx_.size() != state_.error_dim()) dx_.resize(state_.error_dim());
-  NxM<M> W(scratch(buf_w_, static_cast<size_t>(width) * M), width, M);
+  if (ws_.dx.size() != state_.error_dim()) ws_.dx.resize(state_.error_dim());
+  NxM<M> W(scratch(ws_.buf_w, static_cast<size_t>(width) * M), width, M);
   W.noalias() = PHt.lazyProduct(L_inv.transpose());
   const Eigen::Matrix<double, M, 1> Sr = S_inv * m.residual;
   at = 0;
-  for (int g : touched_groups_) {
+  for (int g : ws_.touched_groups) {
     const CovarianceGroup& G = groups_[static_cast<std::size_t>(g)];
-    dx_.segment(G.offset, G.dim).noalias() = PHt.middleRows(at, G.dim).lazyProduct(Sr);
+    ws_.dx.segment(G.offset, G.dim).noalias() = PHt.middleRows(at, G.dim).lazyProduct(Sr);
     P.block(G.offset, G.offset, G.dim, G.dim).noalias() -=
         W.middleRows(at, G.dim).lazyProduct(W.middleRows(at, G.dim).transpose());
     at += G.dim;
   }
-  inject_and_reset_groups();  // reads dx_ in the touched groups only (written above)
+  inject_and_reset_groups();  // reads ws_.dx in the touched groups only (written above)
   check_diagonal_groups();
   return count(channel, result, result.chi2);
 }

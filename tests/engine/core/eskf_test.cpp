@@ -1093,6 +1093,62 @@ TEST(EskfDeferred, SameDecisionsStateAndCovarianceAsSequentialUpdates) {
   EXPECT_EQ(def.covariance_repairs(), 0u);
 }
 
+// A copy of a filter is its value: the working storage is not copied (a checkpoint taken every frame would copy it
+// all), but the pending deferred downdates and resets are. A copy taken in the middle of deferred updates, by copy
+// construction and by assignment over a filter with scratch of its own and a deferred factor of another rank, then
+// driven through the same updates and prediction as the original, ends bit for bit equal to it.
+TEST(EskfDeferred, ACopyInTheMiddleOfDeferredUpdatesContinuesExactlyAsTheOriginal) {
+  std::mt19937 rng(37);
+  State s;
+  std::vector<BlockRef<So3>> q;
+  std::vector<BlockRef<Rn<3>>> v;
+  for (int i = 0; i < 4; ++i) {
+    q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
+    v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
+  }
+  s.covariance() = 0.02 * random_spd(24, rng, 0.2);
+  const auto measurement = [&](int k) {
+    Measurement<3> m;
+    m.residual = random_vec3(rng, 0.05);
+    m.add_jacobian(q[k % 4], Mat3(random_matrix(3, 3, rng)));
+    m.add_jacobian(v[(k + 1) % 4], Mat3(random_matrix(3, 3, rng)));
+    m.noise = 0.01 * Mat3::Identity();
+    return m;
+  };
+  Filter a(s);
+  const ChannelId ch = a.add_channel("m", 3, 0.99);
+  a.begin_deferred();
+  for (int k = 0; k < 3; ++k) ASSERT_TRUE(a.update(ch, measurement(k)).accepted());
+  ASSERT_EQ(a.deferred_rank(), 9);
+  ASSERT_GT(a.deferred_resets(), 0);
+  Filter b(a);  // copy construction
+  Filter c(s);  // assignment over a filter that has used its scratch and holds a deferred factor of rank 3
+  c.add_channel("m", 3, 0.99);
+  c.begin_deferred();
+  ASSERT_TRUE(c.update(ch, measurement(7)).accepted());
+  ASSERT_EQ(c.deferred_rank(), 3);
+  c = a;
+  EXPECT_EQ(b.deferred_rank(), 9);
+  EXPECT_EQ(c.deferred_rank(), 9);
+  EXPECT_EQ(c.deferred_resets(), a.deferred_resets());
+  Transition F;
+  F.set(v[0], q[0], Mat3(0.1 * random_matrix(3, 3, rng)));
+  F.add_noise(v[0], 1e-4);
+  for (int k = 3; k < 8; ++k) {
+    const Measurement<3> m = measurement(k);
+    for (Filter* f : {&a, &b, &c}) ASSERT_TRUE(f->update(ch, m).accepted()) << k;
+    if (k == 5) {
+      for (Filter* f : {&a, &b, &c}) f->predict(F);
+    }
+  }
+  for (Filter* f : {&a, &b, &c}) f->end_deferred();
+  EXPECT_EQ(max_abs(b.state().covariance() - a.state().covariance()), 0.0);
+  EXPECT_EQ(max_abs(c.state().covariance() - a.state().covariance()), 0.0);
+  EXPECT_EQ(max_abs(b.state().minus(a.state())), 0.0);
+  EXPECT_EQ(max_abs(c.state().minus(a.state())), 0.0);
+  EXPECT_EQ(c.stats(ch).accepted, a.stats(ch).accepted);
+}
+
 TEST(EskfGrouped, GroupsMustCoverTheStateWithoutSplittingBlocks) {
   std::mt19937 rng(19);
   Grouped g(rng);
