@@ -289,11 +289,18 @@ BodyFilter::BodyFilter(const BodyLayout& layout, const BodyFilterParams& params,
     }
   }
   lever_cache_.assign(static_cast<std::size_t>(m.landmark_count()), {-1, Vector3d::Zero()});
+  contact_offset_.assign(static_cast<std::size_t>(m.landmark_count()), ContactOffset{});
   for (int l = 0; l < m.landmark_count(); ++l) {
     int sensor = -1;
-    Vector3d l_S;
-    if (landmark_lever_arm(layout, model::LandmarkIndex(l), sensor, l_S)) {
+    Vector3d l_S, d_B;
+    if (landmark_lever_arm(layout, model::LandmarkIndex(l), sensor, l_S, &d_B)) {
       lever_cache_[static_cast<std::size_t>(l)] = {sensor, l_S};
+      if (d_B.squaredNorm() > 0.0) {
+        ContactOffset& o = contact_offset_[static_cast<std::size_t>(l)];
+        o.d_S = layout.sensor(sensor).q_BS.conjugate() * d_B;
+        o.dz_ref = (model::q_GB_reference() * d_B).z();
+        o.any = true;
+      }
     }
   }
 }
@@ -845,11 +852,13 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
   }
 
   // Contacts.
+  for (ContactOffset& o : contact_offset_) o.seen = false;
   for (const ContactConstraint& c : contacts) {
     if (!c.landmark.valid() || c.landmark.slot() >= lever_cache_.size()) continue;
     const auto& [sensor, l_S] = lever_cache_[c.landmark.slot()];
     if (sensor < 0) continue;
     const SensorBlocks& b = blocks_[static_cast<std::size_t>(sensor)];
+    const Vector3d target = contact_target(c, b);
     const Vector3d gyro = last_[static_cast<std::size_t>(sensor)].w_S;
     // Absolute measurements also see the common translation (true p = p_s + dp_s + dp_c): its Jacobian is the
     // sensor position's (velocity's), and the update's common offset is folded into every sensor at once.
@@ -865,7 +874,7 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
                                        true))
                 .accepted();
       fold_common();
-      ok &= filter_.update(ch_contact_h_, with_common(contact_height_measurement(filter_.state(), b, l_S, c.p_G.z(),
+      ok &= filter_.update(ch_contact_h_, with_common(contact_height_measurement(filter_.state(), b, l_S, target.z(),
                                                                                  params_.contact_height_sigma),
                                                       false))
                 .accepted();
@@ -877,14 +886,14 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
                 .accepted();
       fold_common();
       if (c.pin_position) {
-        ok &= filter_.update(ch_contact_p_, with_common(contact_position_measurement(filter_.state(), b, l_S, c.p_G,
+        ok &= filter_.update(ch_contact_p_, with_common(contact_position_measurement(filter_.state(), b, l_S, target,
                                                                                      params_.contact_position_sigma,
                                                                                      params_.contact_height_sigma),
                                                         false))
                   .accepted();
       } else {
         ok &= filter_.update(ch_contact_h_, with_common(contact_height_measurement(filter_.state(), b, l_S,
-                                                                                   c.p_G.z(),
+                                                                                   target.z(),
                                                                                    params_.contact_height_sigma),
                                                         false))
                   .accepted();
@@ -894,6 +903,7 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
     if (ok) ++counters_.contact_updates;
     else ++counters_.contact_rejected;
   }
+  for (ContactOffset& o : contact_offset_) o.active = o.seen;
 
   filter_.end_deferred();
 
@@ -952,6 +962,19 @@ void BodyFilter::correct(std::span<const ContactConstraint> contacts) {
       }
     }
   }
+}
+
+Vector3d BodyFilter::contact_target(const ContactConstraint& c, const SensorBlocks& b) {
+  ContactOffset& o = contact_offset_[c.landmark.slot()];
+  if (!o.any) return c.p_G;
+  // A new contact (or a moved pin): the contact point's horizontal offset from the landmark as it is now, at
+  // touch-down; kept while the contact lasts (the foot then rolls over the contact point, which stays).
+  if (!o.active || o.pin_G != c.p_G) {
+    o.pin_offset_G = filter_.state().quat(b.q) * o.d_S;
+    o.pin_G = c.p_G;
+  }
+  o.seen = true;
+  return Vector3d(c.p_G.x() - o.pin_offset_G.x(), c.p_G.y() - o.pin_offset_G.y(), c.p_G.z() - o.dz_ref);
 }
 
 void BodyFilter::correct_joint_rotations() {

@@ -463,6 +463,23 @@ class BodyFilter {
   std::vector<RotationJoint> rotation_joints_;
   std::vector<Eigen::Quaterniond> q_scratch_;  // the sensors' orientations for a joint rotation
   std::vector<std::pair<int, Eigen::Vector3d>> lever_cache_;  // per landmark: sensor and l_S (sensor -1: none)
+  // Per landmark whose contact point is not the landmark itself (the toe tip's is the ball of the foot,
+  // landmark_lever_arm): the landmark from its contact point, in the sensor's axes and, vertically, in the reference
+  // pose (the toe flat on the floor: the tip is ball_height below the ball). The detector pins the landmark's
+  // touch-down point at the surface height; the filter pins the contact point where it was at touch-down, the
+  // horizontal offset taken once per contact (pin_offset_G) so that the foot rolling over the ball does not move it.
+  struct ContactOffset {
+    Eigen::Vector3d d_S = Eigen::Vector3d::Zero();
+    double dz_ref = 0.0;
+    bool any = false;
+    bool active = false;  // a contact of this landmark was applied at the last correction
+    bool seen = false;    // ... at this one
+    Eigen::Vector3d pin_G = Eigen::Vector3d::Zero();  // the detector's pin it belongs to
+    Eigen::Vector3d pin_offset_G = Eigen::Vector3d::Zero();
+  };
+  std::vector<ContactOffset> contact_offset_;
+  // The point the filter pins for contact c, from the detector's touch-down point of its landmark.
+  Eigen::Vector3d contact_target(const ContactConstraint& c, const SensorBlocks& b);
   eskf::Transition transition_;
   BodyFilterCounters counters_;
   Eigen::Vector3d g_G_;

@@ -204,7 +204,8 @@ eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const S
   return m;
 }
 
-bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Vector3d& l_S) {
+bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Vector3d& l_S,
+                        Vector3d* offset_B) {
   const model::SkeletonModel& m = layout.model();
   const model::Landmark& L = m.landmark(landmark);
   // A landmark on a sensored segment: itself. On an unsensored segment rigid to a sensored parent (the toe tip on
@@ -213,6 +214,7 @@ bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark,
   // ball, so pinning the tip through a rigid toe would tilt the foot; the ball is where the foot's own contact is.
   model::SegmentIndex seg = L.segment;
   Vector3d l_X = L.p_B;
+  Vector3d offset = Vector3d::Zero();  // the landmark from l_X; a rigid segment has its parent's axes
   while (layout.sensor_on(seg) < 0) {
     const SegmentRule& r = layout.rule(seg);
     if (r.rule != OrientationRule::kRigid) return false;
@@ -222,9 +224,11 @@ bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark,
          layout.rule(parent).rule != OrientationRule::kRigid)) {
       return false;
     }
+    offset += l_X;
     l_X = m.segment(seg).joint_offset_parent;  // the joint centre, in the parent's frame
     seg = parent;
   }
+  if (offset_B != nullptr) *offset_B = offset;
   sensor = layout.sensor_on(seg);
   const SensorAlignment& s = layout.sensor(sensor);
   l_S = s.q_BS.conjugate() * (l_X - s.r_B);

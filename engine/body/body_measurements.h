@@ -75,7 +75,11 @@ eskf::Measurement<3> link_velocity_measurement(const BodyLayout& layout, const S
 // sensored segment; for a landmark on an unsensored segment rigid to a sensored one (the toe tip on the rigid toe),
 // the joint where that rigid chain attaches (the ball of the foot: a real toe bends, the tip stays down while the
 // foot rolls over the ball). Returns false (and leaves l_S) for a landmark on an interpolated segment.
-bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Eigen::Vector3d& l_S);
+// offset_B, when given: the landmark minus that contact point in the sensored segment's axes, through the rigid
+// chain (the ball to the toe tip; zero for a landmark on a sensored segment). A contact of the landmark is a contact
+// of the point `offset_B` behind it: the detector's touch-down point and surface height are the landmark's.
+bool landmark_lever_arm(const BodyLayout& layout, model::LandmarkIndex landmark, int& sensor, Eigen::Vector3d& l_S,
+                        Eigen::Vector3d* offset_B = nullptr);
 
 eskf::Measurement<3> contact_velocity_measurement(const eskf::State& state, const SensorBlocks& b,
                                                   const Eigen::Vector3d& gyro_S, const Eigen::Vector3d& l_S,

@@ -203,6 +203,39 @@ TEST(BodyFilterCommonTranslation, AbsoluteUncertaintyGrowsWithoutContacts) {
 }
 
 // A body gliding at 5 m/s north with both heels on the ice: sliding contacts (height and vertical velocity) leave
+// A standing body with both toe tips in contact, pinned where the detector puts them (each tip's own position, at
+// the floor's height): nothing may move. The filter's contact point of a tip on the rigid toe is the ball of the foot
+// (landmark_lever_arm), 7 cm behind the tip and 2-3 cm above the floor; pinning the ball at the tip's touch-down
+// point pulled every planted foot forward and down (measured: the body walked 5 % too far on a foot-locked walk).
+// Exact samples of a still body: the feet stay within 0.1 mm (the only motion is the filter's rounding).
+TEST(BodyFilterContacts, PlantedToeTipsHoldTheFootWhereItStands) {
+  const model::SkeletonModel& m = test::human23();
+  const TrackerStart start = test::standing_start(m);
+  const BodyLayout layout(m, start.alignments);
+  const model::ReferencePose rp = model::reference_pose(m, 0.0);
+  model::PoseData pose(m);
+  model::forward_kinematics(m, rp.p_G_root, rp.q_parent_child, pose);
+  BodyFilterParams p;
+  p.use_magnetometer = false;
+  BodyFilter f(layout, p, 60.0);
+  f.initialise(start.q_GS, start.p_G);
+  std::vector<ContactConstraint> contacts;
+  for (const char* tip : {"RightToeTip", "LeftToeTip"}) {
+    const model::LandmarkIndex l = *m.find_landmark(tip);
+    const Vector3d at = model::landmark_position(m, pose, l);
+    ASSERT_NEAR(at.z(), 0.0, 1e-9);  // on the floor in the reference pose
+    contacts.push_back({l, true, at, false});
+  }
+  const std::vector<FrameSample> samples = still_samples(start);
+  for (int k = 0; k < 120; ++k) f.step(samples, contacts);
+  for (const char* foot : {"RightFoot", "LeftFoot"}) {
+    const int s = layout.sensor_on(*m.find_segment(foot));
+    ASSERT_GE(s, 0);
+    EXPECT_LT((f.sensor(s).p_G - start.p_G[static_cast<std::size_t>(s)]).norm(), 1e-4) << foot;
+    EXPECT_LT(math::angle(start.q_GS[static_cast<std::size_t>(s)].conjugate() * f.sensor(s).q_GS), 1e-4) << foot;
+  }
+}
+
 // the glide alone; floor contacts (zero velocity, pinned) stop it.
 TEST(BodyFilterContacts, SlidingContactsKeepTheHorizontalVelocity) {
   const model::SkeletonModel& m = test::human23();
