@@ -307,7 +307,7 @@ struct NavScenario {
   double duration_s = 0.0;  // s, the clip repeats until the session is this long (then `until: path` holds)
   int seed = 1;
   bool zupt = true;
-  bool foot_lock = false;  // simulate --foot-lock: the clips' planted feet do not slide (docs/session_truth.md)
+  bool foot_lock = true;  // simulate --foot-lock (the default): the clips' planted feet do not slide
 };
 const config::Schema<NavScenario>& nav_scenario_schema() {
   static const auto s =
@@ -319,7 +319,7 @@ const config::Schema<NavScenario>& nav_scenario_schema() {
           .add("duration_s", &NavScenario::duration_s, "s", "session length (the clip repeats)", {0.0, 86400.0})
           .add("seed", &NavScenario::seed, "1", "simulation seed", {0, 1000000000})
           .add("zupt", &NavScenario::zupt, "foot-mounted mode (navigate --zupt)")
-          .add("foot_lock", &NavScenario::foot_lock, "simulate with the foot-skate cleanup (simulate --foot-lock)");
+          .add("foot_lock", &NavScenario::foot_lock, "simulate with the foot-skate cleanup (simulate --foot-lock; the default)");
   return s;
 }
 

@@ -130,9 +130,10 @@ int main(int argc, char** argv) {
                     "s: after the calibration pose, the palms together while the arms move (phase hand_touch; 0: off)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  c_sim->add_flag("--foot-lock", simo.foot_lock,
-                  "clean up the clips' foot skate: move each clip's root horizontally so that feet in stance do not "
-                  "slide (session.foot_lock; docs/session_truth.md, \"Foot lock\")");
+  c_sim->add_flag("--foot-lock,!--no-foot-lock", simo.foot_lock,
+                  "clean up the clips' foot skate (the default): move each clip's root horizontally so that feet in "
+                  "stance do not slide; --no-foot-lock: the clips as captured (session.foot_lock; "
+                  "docs/session_truth.md, \"Foot lock\")");
   c_sim->add_option("--declared-height", simo.declared_height_m,
                     "m: the height the recording's header declares (default: the clip's)")
       ->check(CLI::NonNegativeNumber);

@@ -152,11 +152,13 @@ struct SessionOptions {
   // calibration from body dimensions imperfect, as on real subjects.
   double declared_height_m = 0.0;
   double declared_arm_span_m = 0.0;
-  // Foot lock (docs/session_truth.md, "Foot lock"; off by default, so that every figure measured without it stays):
-  // every clip's root is translated horizontally by a smooth correction d(t) that cancels the horizontal slide of
-  // its floor landmarks in stance (the clip's own contact rule: below 3 cm, slower than 0.25 m/s), so that planted
-  // feet stay planted. The whole body moves with the root: orientations, joint angles and heights are unchanged.
-  bool foot_lock = false;
+  // Foot lock (docs/session_truth.md, "Foot lock"; on by default since 2026-12-14): every clip's root is translated
+  // horizontally by a smooth correction d(t) that cancels the horizontal slide of its floor landmarks in stance (the
+  // clip's own contact rule: below 3 cm, slower than 0.25 m/s), so that planted feet stay planted. The whole body
+  // moves with the root: orientations, joint angles and heights are unchanged. A mocap clip on the model's segment
+  // lengths skates (3.6 cm per stance on the CMU walk): a truth whose planted feet slide is not one any body can
+  // produce, and it hid a 5 % stride bias of the engine's toe contacts. false: the clips as captured.
+  bool foot_lock = true;
 };
 const config::Schema<SessionOptions>& session_options_schema();
 // Reads the map `node` (e.g. `session:` of a scene file) into `out`; ConfigError at file:line:key for an unknown

@@ -110,7 +110,7 @@ nlohmann::json session_json_full(const SessionOptions& o) {
   if (o.hand_touch_s > 0.0) j["hand_touch_s"] = o.hand_touch_s;
   if (o.declared_height_m > 0.0) j["declared_height_m"] = o.declared_height_m;
   if (o.declared_arm_span_m > 0.0) j["declared_arm_span_m"] = o.declared_arm_span_m;
-  if (o.foot_lock) j["foot_lock"] = true;  // only when on: every header without it stays byte for byte
+  j["foot_lock"] = o.foot_lock;  // on by default since 2026-12-14; a header without the key predates it (off)
   return j;
 }
 

@@ -1,4 +1,5 @@
-// SessionOptions::foot_lock (docs/session_truth.md, "Foot lock"): the opt-in cleanup of the clips' foot skate.
+// SessionOptions::foot_lock (docs/session_truth.md, "Foot lock"): the cleanup of the clips' foot skate (on by
+// default; false: the clips as captured).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -47,11 +48,12 @@ TEST(FootLock, OffIsTheClipBitForBit) {
     }
   }
   EXPECT_GT(checked, 1000);
-  // The YAML key's default is off, and `foot_lock: false` is off.
+  // The default is on (a truth whose planted feet slide hid a stride bias of the engine's toe contacts), and
+  // `foot_lock: false` is off.
+  EXPECT_TRUE(SessionOptions{}.foot_lock);
   SessionOptions loaded;
   load_session_options(YAML::Load("{foot_lock: false}"), "test.yaml", loaded);
   EXPECT_FALSE(loaded.foot_lock);
-  EXPECT_FALSE(SessionOptions{}.foot_lock);
   load_session_options(YAML::Load("{foot_lock: true}"), "test.yaml", loaded);
   EXPECT_TRUE(loaded.foot_lock);
   EXPECT_THROW(load_session_options(YAML::Load("{foot_lock: 2}"), "test.yaml", loaded), config::ConfigError);
