@@ -140,7 +140,7 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
         if (s.contains("segment") && s["segment"].is_string()) names.push_back(s["segment"].get<std::string>());
       }
     }
-    double sum_t = 0.0, sum_h = 0.0, sum_i = 0.0;
+    double sum_t = 0.0, sum_h = 0.0, sum_i = 0.0, sum_h0 = 0.0;
     std::size_t count = 0;
     for (const eval::SegmentMetrics& s : r.segments) {
       if (std::find(names.begin(), names.end(), s.name) == names.end() || !std::isfinite(s.orientation_total_rmse_deg))
@@ -149,6 +149,7 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
       sum_t += w * s.orientation_total_rmse_deg * s.orientation_total_rmse_deg;
       sum_h += w * s.orientation_heading_rmse_deg * s.orientation_heading_rmse_deg;
       sum_i += w * s.orientation_inclination_rmse_deg * s.orientation_inclination_rmse_deg;
+      sum_h0 += w * s.orientation_heading_from_start_rmse_deg * s.orientation_heading_from_start_rmse_deg;
       count += s.samples;
     }
     if (count > 0) {
@@ -156,9 +157,12 @@ int run_evaluate_body(const EvaluateBodyOptions& o) {
       sensored = {{"segments", names.size()},
                   {"orientation_total_rmse_deg", std::sqrt(sum_t / n)},
                   {"orientation_heading_rmse_deg", std::sqrt(sum_h / n)},
-                  {"orientation_inclination_rmse_deg", std::sqrt(sum_i / n)}};
-      fmt::print("SENSORED {} segments: orientation {:.3f} deg (heading {:.3f}, inclination {:.3f})\n", names.size(),
-                 std::sqrt(sum_t / n), std::sqrt(sum_h / n), std::sqrt(sum_i / n));
+                  {"orientation_inclination_rmse_deg", std::sqrt(sum_i / n)},
+                  {"orientation_heading_from_start_rmse_deg", std::sqrt(sum_h0 / n)}};
+      fmt::print("SENSORED {} segments: orientation {:.3f} deg (heading {:.3f}, inclination {:.3f}); heading from "
+                 "the start {:.3f} deg (the body's start offset {:+.2f} deg removed)\n",
+                 names.size(), std::sqrt(sum_t / n), std::sqrt(sum_h / n), std::sqrt(sum_i / n), std::sqrt(sum_h0 / n),
+                 r.start_heading_offset_deg);
     }
   }
   if (!o.json_path.empty()) {

@@ -177,7 +177,9 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
 
   const auto max_gap_ns = static_cast<std::int64_t>(std::llround(options.max_gap_s * 1e9));
   const std::size_t ns = t_idx.size();
-  std::vector<Accumulator> acc_total(ns), acc_heading(ns), acc_incl(ns), acc_pos(ns), acc_rel(ns);
+  std::vector<Accumulator> acc_total(ns), acc_heading(ns), acc_incl(ns), acc_pos(ns), acc_rel(ns), acc_head0(ns);
+  Accumulator pool_head0;
+  double heading0 = 0.0;  // rad, the root's signed heading error at the first scored sample
   std::vector<std::array<Accumulator, 3>> acc_joint(joints.size());
   Accumulator pool_total, pool_heading, pool_incl, pool_pos, pool_rel, pool_joint, acc_com, acc_drift;
   double path = 0.0, last_drift = kNaN;
@@ -219,6 +221,11 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
         out.start_offset_G = Vector3d(root_e.x() - root_t.x(), root_e.y() - root_t.y(), 0.0);
       }
       root_e -= out.start_offset_G;
+      if (out.scored_samples == 1) {
+        const Quaterniond q_err = est.q_GB[est.index(k, e_root)].normalized() * truth_q(t_root, b).conjugate();
+        heading0 = q_err.coeffs().allFinite() ? math::split_heading_inclination(q_err).heading : 0.0;
+        out.start_heading_offset_deg = heading0 * kRadToDeg;
+      }
     }
     if (options.keep_series) {
       out.series.t_s.push_back(t.seconds());
@@ -240,6 +247,13 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
       acc_total[s].add(o.total_rad * kRadToDeg);
       acc_heading[s].add(o.heading_rad * kRadToDeg);
       acc_incl[s].add(o.inclination_rad * kRadToDeg);
+      {  // the heading error less the body's common offset at the start (Rz(-h0) q_err: its heading is h - h0)
+        const Quaterniond q_err = est.q_GB[ae].normalized() * q_t.conjugate();
+        const double h = q_err.coeffs().allFinite() ? math::split_heading_inclination(q_err).heading : kNaN;
+        const double d = std::abs(std::remainder(h - heading0, 2.0 * std::numbers::pi)) * kRadToDeg;
+        acc_head0[s].add(d);
+        pool_head0.add(d);
+      }
       pool_total.add(o.total_rad * kRadToDeg);
       pool_heading.add(o.heading_rad * kRadToDeg);
       pool_incl.add(o.inclination_rad * kRadToDeg);
@@ -321,6 +335,7 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
     m.samples = acc_total[s].n;
     m.orientation_total_rmse_deg = acc_total[s].rmse();
     m.orientation_heading_rmse_deg = acc_heading[s].rmse();
+    m.orientation_heading_from_start_rmse_deg = acc_head0[s].rmse();
     m.orientation_inclination_rmse_deg = acc_incl[s].rmse();
     m.position_rmse_m = acc_pos[s].rmse();
     m.position_max_m = acc_pos[s].maximum();
@@ -333,6 +348,7 @@ BodyMetrics evaluate_body(const io::BodyKinematics& truth, const io::BodyKinemat
   }
   out.orientation_total_rmse_deg = pool_total.rmse();
   out.orientation_heading_rmse_deg = pool_heading.rmse();
+  out.orientation_heading_from_start_rmse_deg = pool_head0.rmse();
   out.orientation_inclination_rmse_deg = pool_incl.rmse();
   out.position_rmse_m = pool_pos.rmse();
   out.relative_position_rmse_m = pool_rel.rmse();
@@ -388,6 +404,7 @@ nlohmann::json to_json(const BodyMetrics& m) {
                     {"samples", s.samples},
                     {"orientation_total_rmse_deg", num(s.orientation_total_rmse_deg)},
                     {"orientation_heading_rmse_deg", num(s.orientation_heading_rmse_deg)},
+                    {"orientation_heading_from_start_rmse_deg", num(s.orientation_heading_from_start_rmse_deg)},
                     {"orientation_inclination_rmse_deg", num(s.orientation_inclination_rmse_deg)},
                     {"position_rmse_m", num(s.position_rmse_m)},
                     {"position_max_m", num(s.position_max_m)},
@@ -417,6 +434,8 @@ nlohmann::json to_json(const BodyMetrics& m) {
   j["summary"] = {
       {"orientation_total_rmse_deg", num(m.orientation_total_rmse_deg)},
       {"orientation_heading_rmse_deg", num(m.orientation_heading_rmse_deg)},
+      {"orientation_heading_from_start_rmse_deg", num(m.orientation_heading_from_start_rmse_deg)},
+      {"start_heading_offset_deg", num(m.start_heading_offset_deg)},
       {"orientation_inclination_rmse_deg", num(m.orientation_inclination_rmse_deg)},
       {"position_rmse_m", num(m.position_rmse_m)},
       {"relative_position_rmse_m", num(m.relative_position_rmse_m)},

@@ -12,7 +12,10 @@
 // truth marks them).
 // Per segment (segments present in both, by name):
 //   orientation: eval::orientation_error(q_est, q_true) (global error q_est q_true^-1: total, heading about the
-//     vertical, inclination), RMSE in degrees;
+//     vertical, inclination), RMSE in degrees; also the heading error "from the start": less the root's signed
+//     heading error h0 at the first scored sample (Rz(-h0) q_err), which an inertial-magnetic system shares
+//     across the body from its calibration (a field turned at the calibration spot turns all of G). Orientations
+//     are scored unaligned; this is an additional figure, not a replacement;
 //   position: e_k = |p_est - p_true| (m), RMSE and max; relative to the root (pose shape):
 //     |(p_est - p_est,root) - (p_true - p_true,root)|, RMSE and max.
 // Per joint (model joints whose two segments are in both): ISB angles (models/joint_angles.h, the joint's default
@@ -65,6 +68,7 @@ struct SegmentMetrics {
   std::size_t samples = 0;
   double orientation_total_rmse_deg = kNaN;
   double orientation_heading_rmse_deg = kNaN;
+  double orientation_heading_from_start_rmse_deg = kNaN;  // less the body's start offset (header comment)
   double orientation_inclination_rmse_deg = kNaN;
   double position_rmse_m = kNaN;
   double position_max_m = kNaN;
@@ -104,6 +108,8 @@ struct BodyMetrics {
   // Pooled summaries.
   double orientation_total_rmse_deg = kNaN;
   double orientation_heading_rmse_deg = kNaN;
+  double orientation_heading_from_start_rmse_deg = kNaN;
+  double start_heading_offset_deg = kNaN;  // h0: the root's signed heading error at the first scored sample
   double orientation_inclination_rmse_deg = kNaN;
   double position_rmse_m = kNaN;
   double relative_position_rmse_m = kNaN;

@@ -42,11 +42,15 @@ TrackerStart make_tracker_start(const model::SkeletonModel& model, const Calibra
     start.p_G.push_back(pose.p_G[a.segment.slot()] + pose.q_GB[a.segment.slot()] * a.r_B);
     start.gyr_bias_S.push_back(sc->gyr_bias_S);
   }
-  // The magnetic reference: the mean field direction in G over the still window, the median magnitude (9D only).
+  // The magnetic reference: the mean field direction in G over the still window, the median magnitude (9D only),
+  // over the sensors whose field agreed with the others' at calibration (all of them if none did).
   if (cal.magnetometer && pose_samples.size() == used.size()) {
     Vector3d sum = Vector3d::Zero();
     std::vector<double> norms;
+    const bool any_consistent =
+        std::any_of(used.begin(), used.end(), [](const SensorCalibration* sc) { return sc->field_consistent; });
     for (std::size_t i = 0; i < used.size(); ++i) {
+      if (any_consistent && !used[i]->field_consistent) continue;
       Vector3d m = Vector3d::Zero();
       int count = 0;
       for (const ImuSample& s : pose_samples[i]) {

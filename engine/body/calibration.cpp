@@ -587,6 +587,44 @@ CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<co
     result.sensors.push_back(std::move(sc));
   }
 
+  // Magnetic consistency across sensors: each field's magnitude and dip against the medians over the sensors.
+  if (all_mag) {
+    std::vector<double> norms, dips;
+    for (const SensorQuality& sq : quality.sensors) {
+      if (sq.present && sq.mag_norm > 0.0) norms.push_back(sq.mag_norm), dips.push_back(sq.mag_dip);
+    }
+    quality.mag_norm_median = median(norms);
+    const double dip_median = median(dips);
+    for (SensorQuality& sq : quality.sensors) {
+      if (!sq.present || sq.mag_norm <= 0.0 || quality.mag_norm_median <= 0.0) continue;
+      sq.mag_norm_ratio = sq.mag_norm / quality.mag_norm_median;
+      sq.mag_dip_deviation = sq.mag_dip - dip_median;
+    }
+  }
+  // A sensor whose field disagrees with the others' in magnitude or dip (beyond the "acceptable" tolerances) is in a
+  // disturbed field (steel in the floor under the feet, a hard-iron source on the sensor): its field's direction is
+  // not north, so it gives no heading to the body, and its own heading about the vertical is the body's (its
+  // mounting heading is the nominal one: a disturbed field cannot tell it). Only with at least 3 consistent sensors
+  // that give a heading, else nothing is left out (the medians are then no reference).
+  std::vector<char> field_ok(n, 1);
+  if (all_mag) {
+    int consistent = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const SensorQuality& sq = quality.sensors[i];
+      if (!result.sensors[i].calibrated || sq.mag_norm <= 0.0) continue;
+      field_ok[i] = std::abs(sq.mag_norm_ratio - 1.0) <= params.mag_norm_tolerance &&
+                    std::abs(sq.mag_dip_deviation) <= params.mag_dip_tolerance_deg * kDeg;
+      if (field_ok[i] && w0[i] > 0.0) ++consistent;
+    }
+    if (consistent >= 3) {
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!field_ok[i]) w0[i] = 0.0;
+      }
+    } else {
+      std::fill(field_ok.begin(), field_ok.end(), 1);
+    }
+  }
+
   // The heading psi.
   std::vector<double> w(n, 0.0);
   double psi = 0.0;
@@ -630,6 +668,11 @@ CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<co
   }
   result.heading = psi;
   quality.heading = psi;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (field_ok[i] || !result.sensors[i].calibrated) continue;
+    offset[i] = wrap_pi(psi - psi_i[i]);  // the body's heading: the nominal mounting about the vertical
+    result.sensors[i].field_consistent = false;
+  }
 
   // Alignments: q_BS = q_GB_pose(psi)^-1 Rz(d_i) q_GS.
   const std::vector<Quaterniond> q_GB_pose = pose_orientations(model, window.pose, psi);
@@ -675,23 +718,9 @@ CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<co
   for (const SensorQuality& sq : quality.sensors) wmax = std::max(wmax, sq.heading_weight);
   for (SensorQuality& sq : quality.sensors) sq.heading_weight = wmax > 0.0 ? sq.heading_weight / wmax : 0.0;
 
-  // Magnetic consistency across sensors.
-  if (all_mag) {
-    std::vector<double> norms, dips;
-    for (const SensorQuality& sq : quality.sensors) {
-      if (sq.present && sq.mag_norm > 0.0) norms.push_back(sq.mag_norm), dips.push_back(sq.mag_dip);
-    }
-    quality.mag_norm_median = median(norms);
-    const double dip_median = median(dips);
-    for (SensorQuality& sq : quality.sensors) {
-      if (!sq.present || sq.mag_norm <= 0.0 || quality.mag_norm_median <= 0.0) continue;
-      sq.mag_norm_ratio = sq.mag_norm / quality.mag_norm_median;
-      sq.mag_dip_deviation = sq.mag_dip - dip_median;
-    }
-  }
-
   // Grades and reasons.
-  for (SensorQuality& sq : quality.sensors) {
+  for (std::size_t i = 0; i < quality.sensors.size(); ++i) {
+    SensorQuality& sq = quality.sensors[i];
     if (!sq.present) continue;
     const auto flag = [&](const char* level, std::string why) {
       downgrade(sq.grade, level);
@@ -718,7 +747,11 @@ CalibrationResult calibrate_pose(const model::SkeletonModel& model, std::span<co
     }
     if (all_mag) {
       const double h_deg = std::abs(sq.heading_residual) / kDeg;
-      if (h_deg > params.heading_poor_deg) {
+      if (!result.sensors[i].field_consistent) {
+        flag("acceptable", fmt::format("left out of the body's heading (its field disagrees with the other sensors'; "
+                                       "its field's heading is {:.0f} deg from the body's): mounting heading taken as "
+                                       "nominal", sq.heading_residual / kDeg));
+      } else if (h_deg > params.heading_poor_deg) {
         flag("poor", fmt::format("its heading is {:.0f} deg from the body's: mounted rotated or facing backwards, or "
                                  "on the wrong segment", h_deg));
       } else if (h_deg > params.heading_warn_deg) {

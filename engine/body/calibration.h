@@ -23,6 +23,11 @@
 //      heading; the common frame is the AHRS frame of the reference sensor (the root segment's, else the most
 //      reliable), psi = its psi_i, and every other sensor's frame is brought into it by the heading offset
 //      d_i = psi - psi_i (q_GS_i = Rz(d_i) q_GiS_i): the subject's heading is arbitrary but common.
+//      9D, a disturbed field: a sensor whose mean field's magnitude or dip is off the sensors' medians by more than
+//      mag_norm_tolerance / mag_dip_tolerance_deg (the feet on a steel floor) is left out of psi (w0_i = 0) and
+//      takes the body's heading, d_i = psi - psi_i (its mounting heading is the nominal one), when at least 3
+//      consistent sensors give a heading; SensorCalibration::field_consistent = false, and the tracker's magnetic
+//      reference leaves it out too.
 //   3. Alignment: q_BS_i = q_GB_pose_i(psi)^-1 q_GS_i, with q_GB_pose the model's reference pose (npose,
 //      model::reference_pose) or the T-pose (the same with the upper arms abducted 90 deg about their X axes:
 //      RightUpperArm -90 deg, LeftUpperArm +90 deg, children following). 3 DOF per sensor; the rotation of a
@@ -310,7 +315,11 @@ struct SensorCalibration {
   SensorAlignment alignment;         // q_BS calibrated (nominal when !calibrated), r_B = the nominal site p_B
   bool calibrated = false;
   Eigen::Quaterniond q_GS_pose = Eigen::Quaterniond::Identity();  // mean in the still window, common frame G
-  double heading_offset = 0.0;       // rad, d_i: Rz(d_i) maps the sensor's AHRS frame into G (0 in 9D)
+  double heading_offset = 0.0;       // rad, d_i: Rz(d_i) maps the sensor's AHRS frame into G (0 in 9D, except
+                                     // a sensor in a disturbed field: then the body's heading minus its field's)
+  // 9D: the field agreed with the other sensors' in magnitude and dip (calibration "Magnetic consistency"); false:
+  // left out of the body's heading and of the tracker's magnetic reference, mounting heading nominal.
+  bool field_consistent = true;
   Eigen::Vector3d gyr_bias_S = Eigen::Vector3d::Zero();  // rad/s, the AHRS's estimate at the window's end
 };
 

@@ -135,6 +135,36 @@ TEST(BodyMetrics, AConstantRotationGivesItsAngle) {
   EXPECT_NEAR(y.orientation_total_rmse_deg, std::sqrt(25.0 / 23.0), 1e-9);
 }
 
+// The heading "from the start" removes the root's heading error at the first scored sample from every segment: the
+// whole body turned by a constant 6 deg about the vertical (a field turned at the calibration spot) is 6 deg of
+// heading error and 0 from the start; a body whose turn grows linearly from 6 deg by 0.1 deg/s over the 100 s adds
+// that growth: RMS of 0.1 t over t = 0..100 s = 10 / sqrt(3) deg (sampled: sqrt(mean of (0.1 * 0.1 k)^2)).
+TEST(BodyMetrics, HeadingFromTheStartRemovesTheBodysStartOffset) {
+  for (const double rate_deg_s : {0.0, 0.1}) {
+    io::BodyKinematics est = truth();
+    for (int k = 0; k < est.sample_count(); ++k) {
+      const double yaw = (6.0 + rate_deg_s * 0.1 * k) * kDeg;
+      for (int i = 0; i < static_cast<int>(est.segment_names.size()); ++i) {
+        Quaterniond& q = est.q_GB[est.index(k, i)];
+        q = Quaterniond(Eigen::AngleAxisd(yaw, Vector3d::UnitZ())) * q;
+      }
+    }
+    const BodyMetrics m = evaluate_body(truth(), est, human23(), all());
+    EXPECT_NEAR(m.start_heading_offset_deg, 6.0, 1e-9);
+    double expected = 0.0, total = 0.0;
+    for (int k = 0; k < est.sample_count(); ++k) {
+      expected += std::pow(rate_deg_s * 0.1 * k, 2);
+      total += std::pow(6.0 + rate_deg_s * 0.1 * k, 2);
+    }
+    expected = std::sqrt(expected / est.sample_count());
+    total = std::sqrt(total / est.sample_count());
+    EXPECT_NEAR(segment(m, "Pelvis").orientation_heading_rmse_deg, total, 1e-9);
+    EXPECT_NEAR(segment(m, "RightFoot").orientation_heading_from_start_rmse_deg, expected, 1e-9) << rate_deg_s;
+    EXPECT_NEAR(m.orientation_heading_from_start_rmse_deg, expected, 1e-9) << rate_deg_s;
+    if (rate_deg_s > 0.0) EXPECT_NEAR(expected, 10.0 / std::sqrt(3.0), 0.01);
+  }
+}
+
 // 2 cm offsets: of the whole body (absolute 2 cm everywhere, pose shape 0), or of one segment (shape 2 cm there).
 TEST(BodyMetrics, APositionOffsetGivesItsLength) {
   io::BodyKinematics est = truth();

@@ -34,7 +34,8 @@ class CalibrationSimTest : public test::TempDirTest {
     io::RecordingContents rec;
     std::map<std::string, Quaterniond> q_BS_true;  // by site
   };
-  Sim simulate(const std::string& pose, const std::string& overrides = "", std::uint64_t seed = 11) {
+  Sim simulate(const std::string& pose, const std::string& overrides = "", std::uint64_t seed = 11,
+               const std::string& scene = "") {
     const std::string suit = write("suit.yaml",
                                    "model: human23\nsensors: full_body\nrate_hz: 120\nerror_preset: xsens_mtx\n"
                                    "mounting:\n  offset_sigma_m: 0.01\n  misalignment_sigma_deg: 3.0\n" +
@@ -45,6 +46,7 @@ class CalibrationSimTest : public test::TempDirTest {
     spec.seed = seed;
     spec.created = "2026-01-01T00:00:00Z";
     spec.session.calibration_pose = pose;
+    spec.scene = scene;
     const std::string rec = path("rec.ktr"), truth = path("truth.ktr");
     sim::simulate(spec, rec, truth);
     Sim s;
@@ -164,6 +166,42 @@ TEST_F(CalibrationSimTest, UpsideDownSensorsAreFlagged) {
   }
   const std::map<std::string, double> e = errors(r, s);
   EXPECT_LT(max_of(e), 3.5 * kDeg);  // as in the clean N-pose: psi is robust to the two outliers
+}
+
+// The N-pose on the steel floor (sim/scenes/steel_floor.yaml: 10-20 uT at the feet, about 1 uT at the pelvis): the
+// sensors whose field is off the others' in magnitude or dip (the feet, a shank) are left out of the body's heading
+// and take its heading as their mounting's, instead of absorbing their field's 30-50 deg into the alignment (the
+// field's heading is that far from the body's). What remains of their alignment error is their true yaw
+// misalignment (3 deg per axis: 3 sigma 9 deg); the body's own heading error (the field turned at the calibration
+// spot, about 6 deg here, undetectable at the pelvis: 0.6 % and 0.3 deg off) is common to every sensor and so not
+// in the alignments. The others see 1-2 uT at arm and leg height, a few degrees of turned TRIAD heading (measured,
+// seed 11: at most 4.3 deg; the left-out ones at most 2.5 deg).
+TEST_F(CalibrationSimTest, SensorsInADisturbedFieldGiveNoHeading) {
+  const std::string steel = std::string(KINETRACK_SOURCE_DIR) + "/sim/scenes/steel_floor.yaml";
+  const Sim s = simulate("npose", "", 11, steel);
+  const CalibrationResult r = calibrate_recording(model_of(s.rec), s.rec);
+  const std::map<std::string, double> e = errors(r, s);
+  std::printf("steel floor: %s", r.quality.text().c_str());
+  int excluded = 0;
+  for (std::size_t i = 0; i < r.sensors.size(); ++i) {
+    const SensorCalibration& c = r.sensors[i];
+    const SensorQuality& q = r.quality.sensors[i];
+    const bool off = std::abs(q.mag_norm_ratio - 1.0) > CalibrationParams{}.mag_norm_tolerance ||
+                     std::abs(q.mag_dip_deviation) > CalibrationParams{}.mag_dip_tolerance_deg * kDeg;
+    EXPECT_EQ(c.field_consistent, !off) << q.name;
+    if (off) {
+      ++excluded;
+      EXPECT_EQ(q.heading_weight, 0.0) << q.name;
+      EXPECT_TRUE(mentions(q.reasons, "left out of the body's heading")) << q.name;
+    }
+    std::printf("  %-18s alignment error %.2f deg%s\n", q.name.c_str(), e.at(c.alignment.site) / kDeg,
+                off ? " (left out)" : "");
+  }
+  EXPECT_GE(excluded, 2);
+  EXPECT_EQ(r.quality.heading_sensors, 17 - excluded);
+  for (const SensorCalibration& c : r.sensors) {
+    EXPECT_LT(e.at(c.alignment.site), (c.field_consistent ? 6.0 : 10.0) * kDeg) << c.alignment.site;
+  }
 }
 
 // 6D: the magnetometer removed from every sample. The heading is arbitrary but common; the alignment's tilt (the
