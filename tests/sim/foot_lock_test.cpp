@@ -210,6 +210,7 @@ TEST(FootLock, CorrectionIsSmoothWithExactDerivatives) {
 TEST(FootLock, WorksAcrossJunctionsAndOnAPath) {
   SessionOptions o;
   o.duration_s = 40.0;
+  o.foot_lock = false;
   SessionOptions lock = o;
   lock.foot_lock = true;
   const Path square = load_path_file(default_path_preset("walk_square"));

@@ -467,6 +467,13 @@ StrapdownError strapdown(const SessionTruth& s, double rate_hz) {
   return e;
 }
 
+// The clips as captured (no foot lock): their curves are smooth enough for Simpson's fourth order; the foot lock's
+// piecewise-linear d'' keeps only the second (SessionTruth.StrapdownReproducesAFootLockedSession).
+SessionOptions unlocked(SessionOptions o) {
+  o.foot_lock = false;
+  return o;
+}
+
 void expect_strapdown_converges(const SessionTruth& s) {
   const StrapdownError e1 = strapdown(s, 1000.0), e2 = strapdown(s, 2000.0);
   std::printf("strapdown over %.2f s at 1000 / 2000 Hz: orientation %.2e / %.2e rad, position %.2e / %.2e m\n",
@@ -479,7 +486,7 @@ void expect_strapdown_converges(const SessionTruth& s) {
 
 TEST(SessionTruth, StrapdownReproducesTheTruth) {
   expect_strapdown_converges(
-      SessionTruth(walk(), options("tpose"), load_path_file(default_path_preset("ice_rink_oval"))));
+      SessionTruth(walk(), unlocked(options("tpose")), load_path_file(default_path_preset("ice_rink_oval"))));
 }
 
 // With foot_lock the correction's d'' is piecewise linear on a 1/240 s grid (its jerk steps at the nodes), so
@@ -687,7 +694,7 @@ TEST(SessionChain, DurationEndsAtTheFirstClipEndPastIt) {
 // replace_horizontal: the drift of every instance, placed, is replaced by the path), through every junction.
 TEST(SessionChain, StrapdownReproducesAThreeRepeatSession) {
   expect_strapdown_converges(
-      SessionTruth(walk(), repeated("tpose", 3), load_path_file(default_path_preset("walk_square"))));
+      SessionTruth(walk(), unlocked(repeated("tpose", 3)), load_path_file(default_path_preset("walk_square"))));
 }
 
 // Two real clips of one subject (CMU 02_01 walk and 02_03 run/jog, built with the same body dimensions): they chain

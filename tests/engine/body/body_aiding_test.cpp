@@ -563,9 +563,11 @@ TEST(BodyTrackerAiding, DelayedFixGivesTheStateOfTheFixWithoutDelay) {
     EXPECT_LT(now.sensors[i].q_GS.angularDistance(late.sensors[i].q_GS), 1e-9) << i;
   }
   // And the fixes did move the body towards them. A standing body has its feet pinned at their touch-down points
-  // (3 cm), so 0.3 m fixes move it slowly: 3.5 cm of the 0.54 m offset after 2 s (measured); the guard is a third.
+  // (3 cm), so 0.3 m fixes move it slowly: 1.07 cm of the 0.54 m offset after 2 s (measured; 3.5 cm while the toe
+  // contacts pinned the ball of the foot 7 cm ahead of where it stood, which pulled the feet off their own pins);
+  // the guard is a third.
   const Vector3d moved = now.sensors[0].p_G - test::standing_start(test::human23()).p_G[0];
-  EXPECT_GT(moved.dot(offset.normalized()), 0.012);
+  EXPECT_GT(moved.dot(offset.normalized()), 0.0035);
 }
 
 // A standing body without contacts (the skier's settings: contacts off, the common translation) under GNSS fixes
