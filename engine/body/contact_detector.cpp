@@ -76,6 +76,9 @@ const config::Schema<ContactDetectorParams>& contact_detector_schema() {
                kNonNegative)
           .add("floor_tolerance_m", &P::floor_tolerance_m, "m",
                "flat_floor: height of the lowest site above the floor with likelihood 1/2", kPositive)
+          .add("raised_contacts", &P::raised_contacts,
+               "flat_floor: a site at rest above floor_tolerance_m over the floor is a contact at its own height "
+               "(a step, raised ground); false: never in contact there")
           .add("floor_tau_s", &P::floor_tau_s, "s",
                "flat_floor: 0 keeps the floor at the first contact's height; > 0 lets it follow the sites in contact "
                "with this time constant",
@@ -346,9 +349,15 @@ void ContactDetector::start_contact(std::size_t i, Timestamp t) {
     c.surface_height_m = c.p_G.z();
   } else {
     double h = config_.params.surface_height_m;
+    c.raised = false;
     if (scenario_ != ContactScenario::kHeight) {
       if (!floor_m_) floor_m_ = c.p_G.z();  // the first contact defines the floor
       h = *floor_m_;
+      if (scenario_ != ContactScenario::kSliding && config_.params.raised_contacts &&
+          c.p_G.z() - h > config_.params.floor_tolerance_m) {
+        c.raised = true;  // a step or raised ground: the touch-down point, its height included
+        h = c.p_G.z();
+      }
     }
     c.p_contact_G = Eigen::Vector3d(c.p_G.x(), c.p_G.y(), h);
     c.surface_height_m = h;
@@ -488,7 +497,13 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
         c.height_m = c.p_G.z() - z_low;
         if (c.height_m <= p.band_m) {
           l_surface = small(c.height_m, p.height_scale_m);
-          if (floor_m_) l_surface *= small(std::max(z_low - *floor_m_, 0.0), p.floor_tolerance_m);
+          // Off the floor: within its tolerance the floor term weighs the contact; above it, raised contacts
+          // (a step) are judged by the other cues alone.
+          const bool raised = p.raised_contacts && scenario_ != ContactScenario::kSliding && floor_m_ &&
+                              z_low - *floor_m_ > p.floor_tolerance_m;
+          if (floor_m_ && !raised) {
+            l_surface *= small(std::max(z_low - *floor_m_, 0.0), p.floor_tolerance_m);
+          }
         }
         break;
     }
@@ -545,8 +560,9 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
     }
     if (c.in_contact) {
       ++frame_.in_contact;
-      if (!site.fixed && (scenario_ == ContactScenario::kFlatFloor || scenario_ == ContactScenario::kPelvisFixed ||
-                          scenario_ == ContactScenario::kSliding)) {
+      if (!site.fixed && !c.raised && (scenario_ == ContactScenario::kFlatFloor ||
+                                       scenario_ == ContactScenario::kPelvisFixed ||
+                                       scenario_ == ContactScenario::kSliding)) {
         z_sum += c.p_G.z();
         ++z_count;
       }
@@ -564,7 +580,7 @@ const ContactFrame& ContactDetector::update(Timestamp t, std::span<const io::Seg
                    scenario_ == ContactScenario::kSliding)) {
     for (std::size_t i = 0; i < sites_.size(); ++i) {
       SiteContact& c = frame_.sites[i];
-      if (!c.in_contact || sites_[i].fixed) continue;
+      if (!c.in_contact || sites_[i].fixed || c.raised) continue;
       c.p_contact_G.z() = *floor_m_;  // the filter gets height = floor
       c.surface_height_m = *floor_m_;
     }

@@ -85,6 +85,10 @@ struct ContactDetectorParams {
   double height_scale_m = 0.04;         // m, flat_floor: L = 1/2 this far above the lowest site
   double band_m = 0.06;                 // m, flat_floor: only sites within this of the lowest can be in contact
   double floor_tolerance_m = 0.10;      // m, flat_floor: L = 1/2 when the lowest site is this far above the floor
+  // flat_floor, pelvis_fixed: a site that comes to rest higher than floor_tolerance_m above the floor (a step, a
+  // platform, raised ground) is a contact pinned where it touched down, its height included (as `uneven`), instead
+  // of no contact at all (the floor term then does not veto it). false: such a site is never in contact.
+  bool raised_contacts = true;
   // s, flat_floor: 0 (the default) keeps the floor at the first contact's height (a flat, level floor: the
   // filter's height updates then hold the body's absolute height); > 0 lets the floor follow the mean height of the
   // sites in contact with this time constant (a floor that is not quite level), at the price of vertical drift.
@@ -158,6 +162,7 @@ struct SiteContact {
   double height_m = 0.0;  // m, above the surface reference: flat_floor z - z_low, height z - surface, point distance
   Eigen::Vector3d p_contact_G = Eigen::Vector3d::Zero();  // m, where the filter pins the site (in_contact only)
   double surface_height_m = 0.0;  // m, z of the surface at the contact (flat_floor: the floor estimate)
+  bool raised = false;  // flat_floor: touched down above the floor (raised_contacts): pinned at its own height
   Timestamp since = Timestamp::invalid();  // start of the current contact
   ForceState force = ForceState::kUndecided;  // the fresh force evidence that decided P this frame, if any
 };

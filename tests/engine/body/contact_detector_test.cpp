@@ -273,6 +273,34 @@ TEST(ContactDetector, TheFloorIsFixedByDefaultAndFollowsOnlyWithATimeConstant) {
 
 // ---- synthetic poses ------------------------------------------------------------------------------------------------
 
+// Standing on the floor (z = 0, which the first contact defines), then 0.3 s in the air (free fall: the acceleration
+// cue ends every contact), then standing still on a platform 0.25 m up: the feet are contacts again, pinned at their
+// own height (raised), while the floor stays at 0; with raised_contacts false the floor term vetoes them (0.25 m
+// above a 0.10 m tolerance) and nothing is in contact on the platform.
+TEST(ContactDetector, AStillFootAboveTheFloorIsARaisedContactAtItsOwnHeight) {
+  for (const bool raised : {true, false}) {
+    ContactDetectorConfig config;
+    config.params.raised_contacts = raised;
+    ContactDetector d(human23(), config);
+    int k = 0;
+    for (; k < 60; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d::Zero()));
+    for (; k < 96; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d(0, 0, 0.5), Vector3d::Zero(), Vector3d(0, 0, -9.81)));
+    EXPECT_EQ(d.frame().in_contact, 0) << raised;  // in the air
+    for (; k < 180; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d(0, 0, 0.25)));
+    const ContactFrame& f = d.frame();
+    ASSERT_TRUE(f.floor_m.has_value());
+    EXPECT_NEAR(*f.floor_m, 0.0, 1e-9);
+    for (const char* name : {"RightHeel", "LeftHeel", "RightToeTip", "LeftToeTip"}) {
+      const SiteContact& c = f.sites[static_cast<std::size_t>(d.find_site(name))];
+      EXPECT_EQ(c.in_contact, raised) << name;
+      if (!raised) continue;
+      EXPECT_TRUE(c.raised) << name;
+      EXPECT_NEAR(c.p_contact_G.z(), 0.25, 1e-9) << name;  // the touch-down point, its height included
+      EXPECT_NEAR(c.surface_height_m, 0.25, 1e-9) << name;
+    }
+  }
+}
+
 TEST(ContactDetector, StandingHasAllFourFootLandmarksInContact) {
   ContactDetector d(human23(), {});
   const auto pose = rigid_pose(Vector3d::Zero());
