@@ -1006,6 +1006,21 @@ TEST(EskfLocal, ResetThresholdSkipsOnlyTheSmallUnmeasuredResets) {
   EXPECT_LT(diff, 2.0 * d * max_abs(Pb.block(3, 3, 6, 6)));  // |G P G^T - P| <= ~|dtheta| |P|
 }
 
+// Four orientations and four velocities (24 error states) with random values and a dense random covariance: the
+// prior of the deferred-update tests.
+struct FourPairs {
+  State s;
+  std::vector<BlockRef<So3>> q;
+  std::vector<BlockRef<Rn<3>>> v;
+  explicit FourPairs(std::mt19937& rng) {
+    for (int i = 0; i < 4; ++i) {
+      q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
+      v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
+    }
+    s.covariance() = 0.02 * random_spd(24, rng, 0.2);
+  }
+};
+
 // Deferred downdates (Filter::begin_deferred): a sequence of full updates of sizes 1, 2 and 3 on a dense prior with
 // orientation blocks (every SO(3) reset, measured and not), a gated outlier and a mahalanobis2 query in the middle,
 // then a local update (which flushes) and a prediction: the same decisions, state and covariance as the sequential
@@ -1013,14 +1028,8 @@ TEST(EskfLocal, ResetThresholdSkipsOnlyTheSmallUnmeasuredResets) {
 // symmetric after the flush.
 TEST(EskfDeferred, SameDecisionsStateAndCovarianceAsSequentialUpdates) {
   std::mt19937 rng(31);
-  State s;
-  std::vector<BlockRef<So3>> q;
-  std::vector<BlockRef<Rn<3>>> v;
-  for (int i = 0; i < 4; ++i) {
-    q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
-    v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
-  }
-  s.covariance() = 0.02 * random_spd(24, rng, 0.2);
+  const FourPairs prior(rng);
+  const auto& [s, q, v] = prior;
   Filter seq(s), def(s);
   const ChannelId c1s = seq.add_channel("m1", 1, 0.99), c2s = seq.add_channel("m2", 2, 0.99),
                   c3s = seq.add_channel("m3", 3, 0.99);
@@ -1099,14 +1108,8 @@ TEST(EskfDeferred, SameDecisionsStateAndCovarianceAsSequentialUpdates) {
 // driven through the same updates and prediction as the original, ends bit for bit equal to it.
 TEST(EskfDeferred, ACopyInTheMiddleOfDeferredUpdatesContinuesExactlyAsTheOriginal) {
   std::mt19937 rng(37);
-  State s;
-  std::vector<BlockRef<So3>> q;
-  std::vector<BlockRef<Rn<3>>> v;
-  for (int i = 0; i < 4; ++i) {
-    q.push_back(s.add_so3(indexed("q", i), random_quat(rng), 0.1));
-    v.push_back(s.add_vector<3>(indexed("v", i), random_vec3(rng), 0.1));
-  }
-  s.covariance() = 0.02 * random_spd(24, rng, 0.2);
+  const FourPairs prior(rng);
+  const auto& [s, q, v] = prior;
   const auto measurement = [&](int k) {
     Measurement<3> m;
     m.residual = random_vec3(rng, 0.05);
