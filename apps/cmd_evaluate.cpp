@@ -323,7 +323,8 @@ const config::Schema<NavScenario>& nav_scenario_schema() {
           .add("duration_s", &NavScenario::duration_s, "s", "session length (the clip repeats)", {0.0, 86400.0})
           .add("seed", &NavScenario::seed, "1", "simulation seed", {0, 1000000000})
           .add("zupt", &NavScenario::zupt, "foot-mounted mode (navigate --zupt)")
-          .add("foot_lock", &NavScenario::foot_lock, "simulate with the foot-skate cleanup (simulate --foot-lock; the default)");
+          .add("foot_lock", &NavScenario::foot_lock,
+               "simulate with the foot-skate cleanup (simulate --foot-lock; the default)");
   return s;
 }
 

@@ -284,7 +284,8 @@ TEST(ContactDetector, AStillFootAboveTheFloorIsARaisedContactAtItsOwnHeight) {
     ContactDetector d(human23(), config);
     int k = 0;
     for (; k < 60; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d::Zero()));
-    for (; k < 96; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d(0, 0, 0.5), Vector3d::Zero(), Vector3d(0, 0, -9.81)));
+    const Vector3d falling(0.0, 0.0, -9.81);
+    for (; k < 96; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d(0, 0, 0.5), Vector3d::Zero(), falling));
     EXPECT_EQ(d.frame().in_contact, 0) << raised;  // in the air
     for (; k < 180; ++k) d.update(at(k / kRateHz), rigid_pose(Vector3d(0, 0, 0.25)));
     const ContactFrame& f = d.frame();
