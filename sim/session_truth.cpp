@@ -193,13 +193,35 @@ class FootLockedClip final : public KinematicSource {
     }
     std::vector<PointState> ps(floor.size());
     std::vector<double> w(floor.size());
+    std::vector<model::LandmarkIndex> candidates;  // the other contact candidates (hands, knees)
+    for (int l = 0; l < m.landmark_count(); ++l) {
+      const model::LandmarkIndex li(l);
+      if (m.landmark(li).contact_candidate && std::find(floor.begin(), floor.end(), li) == floor.end()) {
+        candidates.push_back(li);
+      }
+    }
     for (std::size_t j = 0; j < nodes; ++j) {
       clip.evaluate(static_cast<double>(j) * h_, x);
+      // Off the floor (no floor landmark within kPlantedHeight + edge of z = 0: the subject on a step, a stair or
+      // raised ground, or in flight) the ground is the lowest floor landmark: heights count from it, so that a foot
+      // planted on a step is locked too. Not while another contact candidate is down (the hands of a cartwheel, a
+      // knee): the body then rests on those. On the floor, and so on every flat-floor clip, nothing changes.
+      double z_low = std::numeric_limits<double>::infinity();
       for (std::size_t l = 0; l < floor.size(); ++l) {
         const model::Landmark& lm = m.landmark(floor[l]);
         ps[l] = point_state(x[lm.segment.slot()], lm.p_B);
+        if (ps[l].p_G.allFinite()) z_low = std::min(z_low, ps[l].p_G.z());
+      }
+      double ground = std::isfinite(z_low) && z_low > kPlantedHeight + kLockHeightEdge ? z_low : 0.0;
+      for (const model::LandmarkIndex c : candidates) {
+        if (ground == 0.0) break;
+        const model::Landmark& lm = m.landmark(c);
+        const double z = point_state(x[lm.segment.slot()], lm.p_B).p_G.z();
+        if (z < kPlantedHeight + kLockHeightEdge) ground = 0.0;
+      }
+      for (std::size_t l = 0; l < floor.size(); ++l) {
         const bool finite = ps[l].p_G.allFinite() && ps[l].v_G.allFinite();  // a degenerate frame: no lock from it
-        w[l] = finite ? ramp(ps[l].p_G.z(), kPlantedHeight, kLockHeightEdge) *
+        w[l] = finite ? ramp(ps[l].p_G.z() - ground, kPlantedHeight, kLockHeightEdge) *
                             ramp(ps[l].v_G.norm(), kPlantedSpeed, kLockSpeedEdge)
                       : 0.0;
       }

@@ -93,7 +93,7 @@ TEST(FootLock, MovesTheWholeBodyHorizontallyOnly) {
 struct PivotSpeed {
   double rms = 0.0, p95 = 0.0, seconds = 0.0;
 };
-PivotSpeed pivot_speed(const SessionTruth& rule, const SessionTruth& s) {
+PivotSpeed pivot_speed(const SessionTruth& rule, const SessionTruth& s, double ground_z = 0.0) {
   const model::SkeletonModel& m = s.model();
   std::vector<SegmentState> a, b;
   std::vector<double> v;
@@ -114,7 +114,7 @@ PivotSpeed pivot_speed(const SessionTruth& rule, const SessionTruth& s) {
           pb = point_state(b[lm.segment.slot()], lm.p_B);
         }
       }
-      if (pa.p_G.z() < 0.03 && pa.v_G.norm() < 0.25) v.push_back(std::hypot(pb.v_G.x(), pb.v_G.y()));
+      if (pa.p_G.z() - ground_z < 0.03 && pa.v_G.norm() < 0.25) v.push_back(std::hypot(pb.v_G.x(), pb.v_G.y()));
     }
   }
   PivotSpeed r;
@@ -202,6 +202,42 @@ TEST(FootLock, CorrectionIsSmoothWithExactDerivatives) {
   // Continuity across the nodes within 2 eps of slope (|d''| eps, |d'''| eps: far below 1e-6).
   EXPECT_LT(jump_v, 1e-6);
   EXPECT_LT(jump_a, 1e-5);
+}
+
+// The walk lifted by 0.3 m: the subject on a platform, every floor landmark far above z = 0. Off the floor the lock
+// counts heights from the lowest floor landmark, so the lifted walk's feet stay planted as the walk's do on the
+// floor (before, nothing within 3 cm of z = 0: no lock at all, the mocap skate of the stairs and raised ground was
+// left). The same contact points in stance, the same bounds as on the floor; the RMS within 5 mm/s of the flat
+// lock's (the heights' zero is the stance foot's lowest landmark instead of the floor: a few mm apart).
+class Lifted final : public KinematicSource {
+ public:
+  Lifted(const KinematicSource& clip, double dz) : clip_(clip), dz_(dz) {}
+  const model::SkeletonModel& model() const override { return clip_.model(); }
+  double t_end_s() const override { return clip_.t_end_s(); }
+  void evaluate(double t_s, std::vector<SegmentState>& out) const override {
+    clip_.evaluate(t_s, out);
+    for (SegmentState& s : out) s.p_G.z() += dz_;
+  }
+
+ private:
+  const KinematicSource& clip_;
+  double dz_;
+};
+
+TEST(FootLock, PlantedFeetStayPlantedOnRaisedGround) {
+  const Lifted up(walk(), 0.3);
+  const SessionTruth off(up, bare(false), std::nullopt, walk().floor_landmarks());
+  const SessionTruth on(up, bare(true), std::nullopt, walk().floor_landmarks());
+  const SessionTruth flat_off(walk(), bare(false)), flat_on(walk(), bare(true));
+  const PivotSpeed s0 = pivot_speed(off, off, 0.3), s1 = pivot_speed(off, on, 0.3);
+  const PivotSpeed f1 = pivot_speed(flat_off, flat_on);
+  std::printf("walk 0.3 m up, contact point in stance (%.1f foot-s): ground speed RMS off %.3f on %.3f m/s (on the "
+              "floor %.3f), p95 on %.3f m/s\n", s0.seconds, s0.rms, s1.rms, f1.rms, s1.p95);
+  EXPECT_GT(s0.seconds, 1.0);
+  EXPECT_GT(s0.rms, 0.04);
+  EXPECT_LT(s1.rms, 0.06);
+  EXPECT_LT(s1.p95, 0.12);
+  EXPECT_NEAR(s1.rms, f1.rms, 0.005);
 }
 
 // The session around the clip (calibration pose, ramps, chained instances through foot_locked junctions, a
