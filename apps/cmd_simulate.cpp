@@ -34,6 +34,7 @@ int run_simulate(const SimulateOptions& o) {
   spec.session.declared_height_m = o.declared_height_m;
   spec.session.declared_arm_span_m = o.declared_arm_span_m;
   spec.session.foot_lock = o.foot_lock;
+  spec.session.foot_lock_legs = o.foot_lock_legs;
   if (const std::string problem = sim::validate(spec.session); !problem.empty()) {
     throw std::invalid_argument("simulate: session." + problem);
   }

@@ -58,6 +58,7 @@ struct SimulateOptions {
   std::string until = "clip";
   double hand_touch_s = 0.0;         // s of palms together after the calibration pose (0: off)
   bool foot_lock = true;             // clean up the clips' foot skate (session.foot_lock; --no-foot-lock: off)
+  bool foot_lock_legs = true;        // and each leg's own share (session.foot_lock_legs; --no-leg-lock: off)
   double declared_height_m = 0.0;    // m, the height the recording's header declares (0: the clip's)
   double declared_arm_span_m = 0.0;  // m, the arm span the header declares (0: the clip's)
   double truth_rate_hz = 0.0;

@@ -85,6 +85,7 @@ constexpr double kPlantedSpeed = 0.25;    // m/s
 constexpr double kJunctionStep = 1.0 / 60.0;  // s, the search grid over the clips' ends and starts
 // m per s of clip cut: among poses that match equally well, keep more of the clips (1 cm per s cut).
 constexpr double kTrimPenalty = 0.01;
+constexpr double kGrazeHeight = 0.04;     // m, the foot lock's height edge (kPlantedHeight + 1 cm)
 
 // One candidate cut: the key points (segment origins, then floor landmarks) and per floor landmark whether it is
 // planted, its position and its segment's heading.
@@ -94,6 +95,11 @@ struct JunctionFrame {
   std::vector<char> planted;
   std::vector<Vector3d> landmark;
   std::vector<double> heading;
+  // A floor landmark near the floor (below kGrazeHeight) but faster than kPlantedSpeed: a heel strike's end, a toe
+  // skimming the floor in swing. A cut there freezes that foot at the floor through the transition (both ends are at
+  // rest) and the next instance's ramp then plays its motion slowly: a slide along the floor at walking-stance speed
+  // that no contact rule can tell from a planted foot (the CMU walk's right heel: 7 cm per junction).
+  bool grazing = false;
 };
 
 JunctionFrame junction_frame(const KinematicSource& clip, const std::vector<model::LandmarkIndex>& floor, double t,
@@ -111,6 +117,7 @@ JunctionFrame junction_frame(const KinematicSource& clip, const std::vector<mode
     f.landmark.push_back(ps.p_G);
     f.planted.push_back(ps.p_G.z() < kPlantedHeight && ps.v_G.norm() < kPlantedSpeed ? 1 : 0);
     f.heading.push_back(forward_heading(seg.q_GB));
+    if (ps.p_G.z() < kGrazeHeight && ps.v_G.norm() >= kPlantedSpeed) f.grazing = true;
   }
   return f;
 }
@@ -125,7 +132,8 @@ struct Junction {
 // The best cut between A's last window_a seconds and B's first window_b seconds: a floor landmark planted at both
 // frames, B turned about the vertical so that the landmark's segment keeps its heading and moved so that the
 // landmark stays where it is; the cost is the RMS distance of every key point after that alignment plus
-// kTrimPenalty per second cut. No common planted landmark anywhere: {T_A, 0, -1}.
+// kTrimPenalty per second cut. Frames where a foot grazes the floor (JunctionFrame::grazing) are cut only when no
+// other pair has a common planted landmark. No common planted landmark anywhere: {T_A, 0, -1}.
 Junction find_junction(const KinematicSource& a, const KinematicSource& b,
                        const std::vector<model::LandmarkIndex>& floor, double window_a, double window_b) {
   const double T_a = a.t_end_s();
@@ -136,8 +144,12 @@ Junction find_junction(const KinematicSource& a, const KinematicSource& b,
   const int nb = std::max(0, static_cast<int>(std::floor(window_b / kJunctionStep)));
   for (int i = 0; i <= na; ++i) fa.push_back(junction_frame(a, floor, T_a - i * kJunctionStep, scratch));
   for (int j = 0; j <= nb; ++j) fb.push_back(junction_frame(b, floor, j * kJunctionStep, scratch));
+  for (const bool clear : {true, false}) {
+  if (!clear && best.anchor >= 0) break;
   for (const JunctionFrame& x : fa) {
+    if (clear && x.grazing) continue;
     for (const JunctionFrame& y : fb) {
+      if (clear && y.grazing) continue;
       const double trim = kTrimPenalty * ((T_a - x.t) + y.t);
       if (trim >= best.cost_m) continue;
       for (std::size_t l = 0; l < floor.size(); ++l) {
@@ -151,6 +163,7 @@ Junction find_junction(const KinematicSource& a, const KinematicSource& b,
       }
     }
   }
+  }
   if (best.anchor < 0) best = {T_a, 0.0, -1, 0.0};
   else best.cost_m -= kTrimPenalty * ((T_a - best.t_a) + best.t_b);
   return best;
@@ -162,17 +175,160 @@ constexpr double kLockHeightEdge = 0.01;        // m, W_z falls from 1 at kPlant
 constexpr double kLockSpeedEdge = 0.10;         // m/s, W_v falls from 1 at kPlantedSpeed to 0 this much faster
 constexpr double kLockSigma = 0.030;            // s, the Gaussian low-pass (-3 dB at 0.1325 / sigma = 4.4 Hz)
 constexpr double kLockPivotBand = 0.005;        // m, the soft minimum that picks a foot's lowest landmark
+constexpr double kLegReturn = 0.10;             // s, a leg's offset decays with this time constant off the ground
+constexpr double kLegSigma = 0.015;             // s, the legs' low-pass (-3 dB at 8.8 Hz: a heel strike's stop)
+constexpr double kLegStencil = 2.5e-4;          // s, the central differences of the legs' rotations
+constexpr double kKneeStraightest = 0.99985;    // cos(1 deg): the leg lock never straightens a knee further
+constexpr double kKneeFade = 0.05;              // rad, the knee's share of the leg lock fades in over this flexion
 
-// A clip with its root (and so the whole body) translated horizontally by d(t).
+// A smooth horizontal offset d(t) from its raw velocity u on the grid j h: the zero-phase Gaussian low-pass of u
+// (truncated at 4 sigma, renormalised at the ends) is d' at the nodes, d'' there by central differences (one-sided
+// at the ends), and d', d by exact integration of the piecewise-linear d'' (d(0) = 0): d, d', d'' are continuous and
+// exact derivatives of each other (d''' steps at the nodes).
+class SmoothOffset {
+ public:
+  SmoothOffset() = default;
+  SmoothOffset(const std::vector<Vector3d>& u, double h, double sigma = kLockSigma) : h_(h) {
+    const std::size_t nodes = u.size();
+    const int half = static_cast<int>(std::ceil(4.0 * sigma / h_));
+    std::vector<double> kernel(static_cast<std::size_t>(2 * half + 1));
+    for (int i = -half; i <= half; ++i) {
+      const double r = i * h_ / sigma;
+      kernel[static_cast<std::size_t>(i + half)] = std::exp(-0.5 * r * r);
+    }
+    std::vector<Vector3d> f(nodes, Vector3d::Zero());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      double norm = 0.0;
+      for (int i = -half; i <= half; ++i) {
+        const long long k = static_cast<long long>(j) + i;
+        if (k < 0 || k >= static_cast<long long>(nodes)) continue;
+        const double kw = kernel[static_cast<std::size_t>(i + half)];
+        f[j] += kw * u[static_cast<std::size_t>(k)];
+        norm += kw;
+      }
+      f[j] /= norm;
+    }
+    a_.assign(nodes, Vector3d::Zero());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      const std::size_t lo = j == 0 ? 0 : j - 1, hi = std::min(nodes - 1, j + 1);
+      a_[j] = (f[hi] - f[lo]) / (static_cast<double>(hi - lo) * h_);
+    }
+    v_.assign(nodes, Vector3d::Zero());
+    d_.assign(nodes, Vector3d::Zero());
+    v_[0] = f[0];
+    for (std::size_t j = 0; j + 1 < nodes; ++j) {
+      v_[j + 1] = v_[j] + 0.5 * h_ * (a_[j] + a_[j + 1]);
+      d_[j + 1] = d_[j] + h_ * v_[j] + h_ * h_ * (a_[j] / 3.0 + a_[j + 1] / 6.0);
+    }
+  }
+  const Vector3d& d_node(std::size_t j) const { return d_[j]; }
+  const Vector3d& v_node(std::size_t j) const { return v_[j]; }
+  // d, d', d'' at t_s (clamped to the grid: before 0 and after its end the offset holds still).
+  void at(double t_s, Vector3d& d, Vector3d& v, Vector3d& a) const {
+    const std::size_t nodes = d_.size();
+    const double t_end = h_ * static_cast<double>(nodes - 1);
+    if (!(t_s > 0.0) || t_s >= t_end) {  // NaN lands here too (the clip's own evaluate decides what NaN gives)
+      const std::size_t j = t_s >= t_end ? nodes - 1 : 0;
+      d = d_[j];
+      v = t_s == 0.0 || t_s == t_end ? v_[j] : Vector3d::Zero();
+      a = t_s == 0.0 || t_s == t_end ? a_[j] : Vector3d::Zero();
+      return;
+    }
+    const std::size_t j = std::min(nodes - 2, static_cast<std::size_t>(t_s / h_));
+    const double r = t_s - static_cast<double>(j) * h_;
+    const Vector3d jerk = (a_[j + 1] - a_[j]) / h_;
+    a = a_[j] + jerk * r;
+    v = v_[j] + a_[j] * r + 0.5 * jerk * r * r;
+    d = d_[j] + v_[j] * r + 0.5 * a_[j] * r * r + jerk * r * r * r / 6.0;
+  }
+
+ private:
+  double h_ = kLockStep;
+  std::vector<Vector3d> d_, v_, a_;  // at the nodes j h_
+};
+
+// One leg of the leg lock: the foot segment that carries a foot's floor landmarks, the two segments above it (the
+// shank, whose origin is the knee, and the thigh, whose origin is the hip) and the knee's hinge axis.
+struct LockLeg {
+  int foot = -1;                                // the foot group (Right*, Left*)
+  model::SegmentIndex thigh, shank, foot_segment;
+  Vector3d hinge_B = Vector3d::UnitZ();         // the knee's flexion axis in the shank frame
+  double bend = 1.0;                            // the sign of the knee's flexion in the solver's angle (the clip's)
+  SmoothOffset delta;                           // the foot's horizontal offset from the root-locked clip
+};
+
+// The two-bone solution for a leg whose foot segment must move by delta (the foot keeps its orientation): a change
+// beta of the knee angle about its hinge makes the hip-to-ankle distance the target's (reach capped softly below a
+// knee 1 deg from straight), then one rotation about the hip, the smallest, points the leg at the target. Returns
+// the global rotations that premultiply the thigh's and the shank's orientations; `phi0` gets the clip's knee angle
+// in the solver's terms (its sign is the flexion side).
+// The leg's joint centres (hip H, knee K, ankle A) and the shank's orientation: what the solution depends on.
+struct LegPose {
+  Vector3d H, K, A;
+  Quaterniond q_shank;
+};
+LegPose leg_pose(const std::vector<SegmentState>& x, const LockLeg& leg) {
+  return {x[leg.thigh.slot()].p_G, x[leg.shank.slot()].p_G, x[leg.foot_segment.slot()].p_G,
+          x[leg.shank.slot()].q_GB};
+}
+// The pose tau seconds on by the states' own Taylor terms to second order (p + v tau + a tau^2 / 2,
+// q Exp(w_B tau + dw_B tau^2 / 2)): a smooth curve with the states' exact first and second derivatives at tau = 0.
+LegPose leg_pose(const std::vector<SegmentState>& x, const LockLeg& leg, double tau) {
+  const auto p = [&](model::SegmentIndex i) {
+    const SegmentState& s = x[i.slot()];
+    return Vector3d(s.p_G + s.v_G * tau + 0.5 * s.a_G * tau * tau);
+  };
+  const SegmentState& sh = x[leg.shank.slot()];
+  return {p(leg.thigh), p(leg.shank), p(leg.foot_segment),
+          (sh.q_GB * math::exp_quat(sh.w_B * tau + 0.5 * sh.dw_B * tau * tau)).normalized()};
+}
+
+void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quaterniond& d_thigh,
+               Quaterniond& d_shank, double* phi0_out = nullptr) {
+  const Vector3d a = x.K - x.H, b = x.A - x.K, c = a + b, target = c + delta;
+  const Vector3d n = (x.q_shank * leg.hinge_B).normalized();
+  const Vector3d b_par = n.dot(b) * n, b_perp = b - b_par, nb = n.cross(b);
+  const double P = a.dot(b_perp), Q = a.dot(nb), M = std::hypot(P, Q);
+  const double phi0 = std::atan2(Q, P);
+  if (phi0_out != nullptr) *phi0_out = phi0;
+  double beta = 0.0;
+  const double flexion = leg.bend * phi0;  // > 0: the knee flexed the clip's usual way
+  if (M > 1e-9 && flexion > 0.0) {
+    // In y = 1 - cos(beta - phi0), computed so that a knee near straight (y -> 0) loses no precision (the rates are
+    // differences of this solution, docs: rounding here is what they carry): y_orig = 1 - P / M = Q^2 / (M (M + P)),
+    // the change dy = -(|target|^2 - |c|^2) / 2M with |target|^2 - |c|^2 = (2 c + delta) . delta, and the angle
+    // acos(1 - y) = 2 asin(sqrt(y / 2)).
+    const double y_orig = P > 0.0 ? Q * Q / (M * (M + P)) : 1.0 - P / M;
+    const double dx = (2.0 * c + delta).dot(delta) / (2.0 * M);
+    double y_eff = y_orig - dx;
+    if (dx > 0.0) {  // lengthening: tanh saturation below the straightest knee (C2 at dx = 0)
+      const double room = std::max(0.0, y_orig - (1.0 - kKneeStraightest));
+      y_eff = room > 1e-12 ? y_orig - room * std::tanh(dx / room) : y_orig;
+    }
+    y_eff = std::clamp(y_eff, 0.0, 2.0);
+    // The branch that continues the clip's knee (beta = 0 at delta = 0), faded in over the first kKneeFade of
+    // flexion (a quintic smoothstep, C2): a straight or hyperextended knee is not bent, only turned at the hip.
+    const double r = std::min(1.0, flexion / kKneeFade);
+    beta = (phi0 - leg.bend * 2.0 * std::asin(std::sqrt(0.5 * y_eff))) * r * r * r * (10.0 - 15.0 * r + 6.0 * r * r);
+  }
+  const Quaterniond knee(Eigen::AngleAxisd(beta, n));
+  const Vector3d c_new = a + knee * b;
+  const Quaterniond hip = Quaterniond::FromTwoVectors(c_new, target);
+  d_thigh = hip;
+  d_shank = hip * knee;
+}
+
+// A clip with its root (and so the whole body) translated horizontally by d(t), and each leg's foot moved by its
+// own offset delta_f(t) through a two-bone solution of the leg (docs/session_truth.md, "Foot lock").
 class FootLockedClip final : public KinematicSource {
  public:
-  FootLockedClip(const KinematicSource& clip, const std::vector<model::LandmarkIndex>& floor) : clip_(clip) {
+  FootLockedClip(const KinematicSource& clip, const std::vector<model::LandmarkIndex>& floor, bool legs)
+      : clip_(clip) {
     const double T = clip.t_end_s();
     const std::size_t nodes = std::max<std::size_t>(2, static_cast<std::size_t>(std::ceil(T / kLockStep)) + 1);
     h_ = T / static_cast<double>(nodes - 1);
     const model::SkeletonModel& m = clip.model();
     std::vector<SegmentState> x;
-    std::vector<Vector3d> u(nodes, Vector3d::Zero());
     const auto ramp = [](double value, double full, double edge) {
       return std::clamp(1.0 - (value - full) / edge, 0.0, 1.0);
     };
@@ -200,8 +356,11 @@ class FootLockedClip final : public KinematicSource {
         candidates.push_back(li);
       }
     }
-    for (std::size_t j = 0; j < nodes; ++j) {
-      clip.evaluate(static_cast<double>(j) * h_, x);
+    // Per foot at one node: W_f (its stance weight, 0 off the ground) and V_f (its contact point's horizontal
+    // velocity), from the states x.
+    std::vector<double> W(static_cast<std::size_t>(feet));
+    std::vector<Vector3d> V(static_cast<std::size_t>(feet));
+    const auto contacts = [&]() {
       // Off the floor (no floor landmark within kPlantedHeight + edge of z = 0: the subject on a step, a stair or
       // raised ground, or in flight) the ground is the lowest floor landmark: heights count from it, so that a foot
       // planted on a step is locked too. Not while another contact candidate is down (the hands of a cartwheel, a
@@ -225,11 +384,11 @@ class FootLockedClip final : public KinematicSource {
                             ramp(ps[l].v_G.norm(), kPlantedSpeed, kLockSpeedEdge)
                       : 0.0;
       }
-      Vector3d sum = Vector3d::Zero();
-      double weight = 0.0;
       for (int f = 0; f < feet; ++f) {
         // The foot's contact point: its lowest landmark in stance, softly (alpha = exp(-(z - z_low) / 5 mm), so
         // that heel and toe share while both are down and the pivot passes smoothly from heel to toe).
+        W[static_cast<std::size_t>(f)] = 0.0;
+        V[static_cast<std::size_t>(f)].setZero();
         double low = std::numeric_limits<double>::infinity();
         for (std::size_t l = 0; l < floor.size(); ++l) {
           if (foot[l] == f && w[l] > 0.0) low = std::min(low, ps[l].p_G.z());
@@ -244,80 +403,147 @@ class FootLockedClip final : public KinematicSource {
           a_sum += alpha;
           wf = std::max(wf, w[l]);
         }
-        sum += wf * v / a_sum;
-        weight += wf;
+        W[static_cast<std::size_t>(f)] = wf;
+        V[static_cast<std::size_t>(f)] = v / a_sum;
+      }
+    };
+    // The root: u = -sum_f W_f V_f / max(1, sum_f W_f) (single support: the stance foot; double support: both
+    // feet's mean).
+    std::vector<Vector3d> u(nodes, Vector3d::Zero());
+    for (std::size_t j = 0; j < nodes; ++j) {
+      clip.evaluate(static_cast<double>(j) * h_, x);
+      contacts();
+      Vector3d sum = Vector3d::Zero();
+      double weight = 0.0;
+      for (int f = 0; f < feet; ++f) {
+        sum += W[static_cast<std::size_t>(f)] * V[static_cast<std::size_t>(f)];
+        weight += W[static_cast<std::size_t>(f)];
       }
       u[j] = -sum / std::max(1.0, weight);
     }
-    // The zero-phase Gaussian low-pass (truncated at 4 sigma, renormalised at the clip's ends).
-    const int half = static_cast<int>(std::ceil(4.0 * kLockSigma / h_));
-    std::vector<double> kernel(static_cast<std::size_t>(2 * half + 1));
-    for (int i = -half; i <= half; ++i) {
-      const double r = i * h_ / kLockSigma;
-      kernel[static_cast<std::size_t>(i + half)] = std::exp(-0.5 * r * r);
-    }
-    std::vector<Vector3d> f(nodes, Vector3d::Zero());
-    for (std::size_t j = 0; j < nodes; ++j) {
-      double norm = 0.0;
-      for (int i = -half; i <= half; ++i) {
-        const long long k = static_cast<long long>(j) + i;
-        if (k < 0 || k >= static_cast<long long>(nodes)) continue;
-        const double kw = kernel[static_cast<std::size_t>(i + half)];
-        f[j] += kw * u[static_cast<std::size_t>(k)];
-        norm += kw;
+    root_ = SmoothOffset(u, h_);
+    if (!legs) return;
+    // The legs: for each foot, the segment that is (or is above) every one of its landmarks' segments, and the two
+    // above it. A foot without such a chain (a model without legs) keeps the root's lock alone.
+    for (int f = 0; f < feet; ++f) {
+      std::vector<model::SegmentIndex> segs;
+      for (std::size_t l = 0; l < floor.size(); ++l) {
+        if (foot[l] == f) segs.push_back(m.landmark(floor[l]).segment);
       }
-      f[j] /= norm;
+      const auto above_or_is = [&](model::SegmentIndex up, model::SegmentIndex s) {
+        for (; s.valid(); s = m.segment(s).parent) {
+          if (s == up) return true;
+        }
+        return false;
+      };
+      model::SegmentIndex top;
+      for (const model::SegmentIndex s : segs) {
+        if (std::all_of(segs.begin(), segs.end(), [&](model::SegmentIndex o) { return above_or_is(s, o); })) top = s;
+      }
+      if (!top.valid()) continue;
+      LockLeg leg;
+      leg.foot = f;
+      leg.foot_segment = top;
+      leg.shank = m.segment(top).parent;
+      if (!leg.shank.valid()) continue;
+      leg.thigh = m.segment(leg.shank).parent;
+      if (!leg.thigh.valid()) continue;
+      if (const auto knee = m.proximal_joint(leg.shank);
+          knee && m.joint(*knee).type == model::JointType::kHinge) {
+        leg.hinge_B = m.joint(*knee).hinge_axis_B.normalized();
+      }
+      legs_.push_back(leg);
     }
-    // d'' at the nodes (central differences, one-sided at the ends), then d', d by exact integration of the
-    // piecewise-linear d''.
-    a_.assign(nodes, Vector3d::Zero());
+    if (legs_.empty()) return;
+    // Per leg: delta_f' = -W_f V_f on the root-locked clip (the foot's residual slide: the other foot's share in
+    // double support, the root low-pass's lag) and -(1 - W_f) delta_f / kLegReturn off the ground (the swing foot
+    // comes back to the clip's path), then the root's low-pass at half its width and the same integration.
+    std::vector<std::vector<Vector3d>> du(legs_.size(), std::vector<Vector3d>(nodes, Vector3d::Zero()));
+    std::vector<Vector3d> raw(legs_.size(), Vector3d::Zero());
+    std::vector<double> flexed(legs_.size(), 0.0);
     for (std::size_t j = 0; j < nodes; ++j) {
-      const std::size_t lo = j == 0 ? 0 : j - 1, hi = std::min(nodes - 1, j + 1);
-      a_[j] = (f[hi] - f[lo]) / (static_cast<double>(hi - lo) * h_);
+      clip.evaluate(static_cast<double>(j) * h_, x);
+      for (SegmentState& s : x) {
+        s.p_G += root_.d_node(j);
+        s.v_G += root_.v_node(j);
+      }
+      contacts();
+      for (std::size_t k = 0; k < legs_.size(); ++k) {
+        const std::size_t f = static_cast<std::size_t>(legs_[k].foot);
+        du[k][j] = -W[f] * V[f] - (1.0 - W[f]) * raw[k] / kLegReturn;
+        raw[k] += h_ * du[k][j];
+        Quaterniond qa, qb;
+        double phi0 = 0.0;
+        solve_leg(leg_pose(x, legs_[k]), legs_[k], Vector3d::Zero(), qa, qb, &phi0);
+        if (std::isfinite(phi0)) flexed[k] += phi0 > 0.0 ? 1.0 : phi0 < 0.0 ? -1.0 : 0.0;
+      }
     }
-    v_.assign(nodes, Vector3d::Zero());
-    d_.assign(nodes, Vector3d::Zero());
-    v_[0] = f[0];
-    for (std::size_t j = 0; j + 1 < nodes; ++j) {
-      v_[j + 1] = v_[j] + 0.5 * h_ * (a_[j] + a_[j + 1]);
-      d_[j + 1] = d_[j] + h_ * v_[j] + h_ * h_ * (a_[j] / 3.0 + a_[j + 1] / 6.0);
+    for (std::size_t k = 0; k < legs_.size(); ++k) {
+      legs_[k].bend = flexed[k] < 0.0 ? -1.0 : 1.0;
+      legs_[k].delta = SmoothOffset(du[k], h_, kLegSigma);
     }
   }
   const model::SkeletonModel& model() const override { return clip_.model(); }
   double t_end_s() const override { return clip_.t_end_s(); }
   void evaluate(double t_s, std::vector<SegmentState>& out) const override {
+    root_locked(t_s, out);
+    if (legs_.empty() || !std::isfinite(t_s)) return;
+    // The legs' rotations and their rates: the solution on the states' and the offset's second-order Taylor curves
+    // about t (so the rates carry exactly the first and second derivatives of what the solution depends on), by
+    // central differences over kLegStencil and twice it, combined by Richardson extrapolation: what is left is the
+    // solution's own O(h^4) (below 1e-9 rad/s), rounding 1e-16 / h^2 ~ 2e-9 rad/s^2.
+    const double h = kLegStencil;
+    constexpr double kOffsets[4] = {-2.0, -1.0, 1.0, 2.0};
+    const model::SkeletonModel& m = clip_.model();
+    Vector3d dd, dv, da;
+    for (const LockLeg& leg : legs_) {
+      leg.delta.at(t_s, dd, dv, da);
+      Quaterniond rot[2], at[4][2];
+      solve_leg(leg_pose(out, leg), leg, dd, rot[0], rot[1]);
+      for (int k = 0; k < 4; ++k) {
+        const double tau = kOffsets[k] * h;
+        solve_leg(leg_pose(out, leg, tau), leg, dd + dv * tau + 0.5 * da * tau * tau, at[k][0], at[k][1]);
+      }
+      Vector3d omega[2], alpha[2];
+      for (int i = 0; i < 2; ++i) {
+        Vector3d phi[4];
+        for (int k = 0; k < 4; ++k) phi[k] = math::log_quat(at[k][i] * rot[i].conjugate());
+        const Vector3d w1 = (phi[2] - phi[1]) / (2.0 * h), w2 = (phi[3] - phi[0]) / (4.0 * h);
+        const Vector3d a1 = (phi[2] + phi[1]) / (h * h), a2 = (phi[3] + phi[0]) / (4.0 * h * h);
+        omega[i] = (4.0 * w1 - w2) / 3.0;
+        alpha[i] = (4.0 * a1 - a2) / 3.0;
+      }
+      const model::SegmentIndex seg[2] = {leg.thigh, leg.shank};
+      for (int i = 0; i < 2; ++i) {
+        SegmentState& s = out[seg[i].slot()];
+        const Eigen::Matrix3d R0 = s.q_GB.toRotationMatrix();
+        const Vector3d w_G0 = rot[i] * (R0 * s.w_B), dw_G0 = rot[i] * (R0 * s.dw_B);
+        s.q_GB = (rot[i] * s.q_GB).normalized();
+        const Eigen::Matrix3d Rt = s.q_GB.toRotationMatrix().transpose();
+        s.w_B = Rt * (w_G0 + omega[i]);
+        s.dw_B = Rt * (dw_G0 + alpha[i] + omega[i].cross(w_G0));
+      }
+    }
+    propagate_chain(m, out);
+  }
+
+ private:
+  // The clip translated by the root's offset.
+  void root_locked(double t_s, std::vector<SegmentState>& out) const {
     clip_.evaluate(t_s, out);
     Vector3d d, v, a;
-    correction(t_s, d, v, a);
+    root_.at(t_s, d, v, a);
     for (SegmentState& o : out) {
       o.p_G += d;
       o.v_G += v;
       o.a_G += a;
     }
   }
-  // d, d', d'' at clip time t_s (clamped to the clip: before 0 and after its end the correction holds still).
-  void correction(double t_s, Vector3d& d, Vector3d& v, Vector3d& a) const {
-    const std::size_t nodes = d_.size();
-    const double t_end = h_ * static_cast<double>(nodes - 1);
-    if (!(t_s > 0.0) || t_s >= t_end) {  // NaN lands here too (the clip's own evaluate decides what NaN gives)
-      const std::size_t j = t_s >= t_end ? nodes - 1 : 0;
-      d = d_[j];
-      v = t_s == 0.0 || t_s == t_end ? v_[j] : Vector3d::Zero();
-      a = t_s == 0.0 || t_s == t_end ? a_[j] : Vector3d::Zero();
-      return;
-    }
-    const std::size_t j = std::min(nodes - 2, static_cast<std::size_t>(t_s / h_));
-    const double r = t_s - static_cast<double>(j) * h_;
-    const Vector3d jerk = (a_[j + 1] - a_[j]) / h_;
-    a = a_[j] + jerk * r;
-    v = v_[j] + a_[j] * r + 0.5 * jerk * r * r;
-    d = d_[j] + v_[j] * r + 0.5 * a_[j] * r * r + jerk * r * r * r / 6.0;
-  }
 
- private:
   const KinematicSource& clip_;
   double h_ = kLockStep;
-  std::vector<Vector3d> d_, v_, a_;  // at the nodes j h_
+  SmoothOffset root_;
+  std::vector<LockLeg> legs_;
 };
 
 std::vector<const KinematicSource*> sources_of(std::span<const MotionTruth* const> clips) {
@@ -373,7 +599,10 @@ const config::Schema<SessionOptions>& session_options_schema() {
                {0.0, 3.5})
           .add("foot_lock", &O::foot_lock,
                "false: the clips as captured (their planted feet skate); true: each clip's root moves horizontally "
-               "so that its feet in stance do not slide (orientations and heights unchanged)");
+               "so that its feet in stance do not slide (orientations and heights unchanged)")
+          .add("foot_lock_legs", &O::foot_lock_legs,
+               "with foot_lock: each leg's foot also moves by its own offset through the knee and hip (both feet "
+               "planted in double support); false: the root translation alone");
   return s;
 }
 
@@ -472,7 +701,7 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
       const auto it = std::find(given.begin(), given.end(), clips_[k]);
       if (it == given.end()) {
         given.push_back(clips_[k]);
-        locked_.push_back(std::make_shared<const FootLockedClip>(*clips_[k], floor));
+        locked_.push_back(std::make_shared<const FootLockedClip>(*clips_[k], floor, options_.foot_lock_legs));
         clips_[k] = locked_.back().get();
       } else {
         clips_[k] = locked_[static_cast<std::size_t>(it - given.begin())].get();

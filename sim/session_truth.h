@@ -86,7 +86,7 @@
 // propagate_chain. std::invalid_argument for a model without the two palms and arm chains, or a path out of reach.
 // Every derivative is exact (the hand touch's to the bound above) and every state is continuous with its first two
 // derivatives across every phase boundary, so strapdown of the synthesised signals reproduces the truth.
-// Foot lock (foot_lock, off by default; docs/session_truth.md, "Foot lock"): each distinct clip is replaced, before
+// Foot lock (foot_lock, on by default; docs/session_truth.md, "Foot lock"): each distinct clip is replaced, before
 // anything above uses it (junction search, placements, drift, the path's pace), by the clip plus a horizontal root
 // translation d(tau) (clip time tau), applied to every segment: p += d, v += d', a += d''. On a grid of h = 1/240 s:
 //   w_l = W_z(z_l) W_v(|v_l|)  per floor landmark l (W_z: 1 below 3 cm, linear to 0 at 4 cm; W_v: 1 below
@@ -98,6 +98,16 @@
 //   d' = G * u                  (a zero-phase Gaussian low-pass, sigma 30 ms: -3 dB at 4.4 Hz)
 //   d'' at the nodes by central differences of d', linear between them; d' and d by exact integration of that
 //   piecewise-linear d'' (d(0) = 0), so d, d', d'' are continuous and exact derivatives of each other (d''' steps).
+// Leg lock (foot_lock_legs, on with foot_lock): per foot f whose landmarks hang below a foot segment with a shank and
+// a thigh above it, on the root-locked clip, u_f = -W_f V_f - (1 - W_f) delta_f / 0.1 s (its residual slide in
+// stance; a return to the clip's path in swing), low-passed (sigma 15 ms) and integrated as d into delta_f(tau). At every tau the
+// leg is solved for its foot moved by delta_f with the foot's orientation kept: the knee angle about its hinge
+// (the joint's hinge_axis_B, else the shank's Z) so that the hip-to-ankle distance is the target's (a lengthening is
+// saturated softly, tanh, 1 deg short of a straight knee; the knee's share fades in over its first 0.05 rad of
+// flexion, a quintic smoothstep, so a straight or hyperextended knee turns at the hip only), then the smallest
+// rotation about the hip that points the leg at the target. Thigh and shank are premultiplied by those global
+// rotations; their rates add the rotations' own, by central differences over 0.25 ms (omega = (L+ - L-) / 2h, alpha
+// = (L+ + L-) / h^2, L+- = Log(Delta(tau +- h) Delta(tau)^-1)); every position follows by propagate_chain.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
@@ -159,6 +169,12 @@ struct SessionOptions {
   // lengths skates (3.6 cm per stance on the CMU walk): a truth whose planted feet slide is not one any body can
   // produce, and it hid a 5 % stride bias of the engine's toe contacts. false: the clips as captured.
   bool foot_lock = true;
+  // With foot_lock, each leg also takes its own share (docs/session_truth.md, "Leg lock"): the root's one translation
+  // moves both feet alike, so in double support half of their relative slide stays on each; a two-bone solution of
+  // the leg (knee angle, then hip) moves each foot by its own smooth offset, which cancels its remaining slide in
+  // stance and decays in swing (time constant 0.1 s). The feet keep the clip's orientations; the thighs and shanks
+  // rotate by a few degrees. false: the root translation alone (the lock before 2026-12-15).
+  bool foot_lock_legs = true;
 };
 const config::Schema<SessionOptions>& session_options_schema();
 // Reads the map `node` (e.g. `session:` of a scene file) into `out`; ConfigError at file:line:key for an unknown

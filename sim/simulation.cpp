@@ -111,6 +111,7 @@ nlohmann::json session_json_full(const SessionOptions& o) {
   if (o.declared_height_m > 0.0) j["declared_height_m"] = o.declared_height_m;
   if (o.declared_arm_span_m > 0.0) j["declared_arm_span_m"] = o.declared_arm_span_m;
   j["foot_lock"] = o.foot_lock;  // on by default since 2026-12-14; a header without the key predates it (off)
+  if (o.foot_lock) j["foot_lock_legs"] = o.foot_lock_legs;  // since 2026-12-15; without the key: off (older)
   return j;
 }
 

@@ -5,9 +5,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <string>
 #include <vector>
 
+#include "engine/math/so3.h"
 #include "sim/session_truth.h"
 #include "tests/testing/bundled_walk.h"
 
@@ -20,13 +22,16 @@ const MotionTruth& walk() { return test::bundled_walk_truth(); }
 
 // The clip alone: no calibration pose, no ramp, so that the session plays the clip at its own clock and is not
 // placed (instance 0): without foot_lock, evaluate() returns the clip's own states.
-SessionOptions bare(bool foot_lock) {
+SessionOptions bare(bool foot_lock, bool legs = true) {
   SessionOptions o;
   o.calibration_pose = "none";
   o.ramp_s = 0.0;
   o.foot_lock = foot_lock;
+  o.foot_lock_legs = legs;
   return o;
 }
+// The root translation alone (foot_lock_legs false).
+SessionOptions root_only() { return bare(true, false); }
 
 
 // Off is the truth as it was, value for value: the session without foot_lock is the clip itself.
@@ -59,10 +64,10 @@ TEST(FootLock, OffIsTheClipBitForBit) {
   EXPECT_THROW(load_session_options(YAML::Load("{foot_lock: 2}"), "test.yaml", loaded), config::ConfigError);
 }
 
-// On: the whole body moves by one horizontal translation d(t) (every segment the same, z untouched), so the
-// orientations, rates, joint angles and heights are the clip's.
+// The root lock alone: the whole body moves by one horizontal translation d(t) (every segment the same, z
+// untouched), so the orientations, rates, joint angles and heights are the clip's.
 TEST(FootLock, MovesTheWholeBodyHorizontallyOnly) {
-  const SessionTruth off(walk(), bare(false)), on(walk(), bare(true));
+  const SessionTruth off(walk(), bare(false)), on(walk(), root_only());
   std::vector<SegmentState> a, b;
   double moved = 0.0;
   for (double t = 0.0; t < walk().t_end_s(); t += 0.0731) {
@@ -284,6 +289,102 @@ TEST(FootLock, WorksAcrossJunctionsAndOnAPath) {
     EXPECT_LT(r1.motion.stance_speed_rms_mps, r0.motion.stance_speed_rms_mps);
     EXPECT_LT(j1, 0.2);  // the foot_locked junctions' own bound (session_truth_test.cpp, SessionGait)
   }
+}
+
+// The leg lock (foot_lock_legs): in double support the root's one translation leaves half of the feet's relative
+// slide on each foot; each leg's own offset, through its knee and hip, removes it. Measured on the walk (printed):
+// root alone 0.043 m/s RMS, p95 0.100 m/s, slide median 0.55 cm; with the legs 0.014 m/s, 0.029 m/s, 0.18 cm (what
+// is left: the soft weights' edges at heel strike and toe-off and the 15 ms low-pass). Bounds at ~1.4x those.
+TEST(LegLock, BothFeetStayPlantedInDoubleSupport) {
+  const SessionTruth off(walk(), bare(false)), root(walk(), root_only()), legs(walk(), bare(true));
+  const PivotSpeed s0 = pivot_speed(off, root), s1 = pivot_speed(off, legs);
+  const SkateReport r0 = skate_report(root, walk().floor_landmarks(), 120.0);
+  const SkateReport r1 = skate_report(legs, walk().floor_landmarks(), 120.0);
+  std::printf("walk, contact point in stance (%.1f foot-s): ground speed RMS root %.3f legs %.3f m/s, p95 root %.3f "
+              "legs %.3f m/s; slide per stance median root %.2f legs %.2f cm, max root %.2f legs %.2f cm\n",
+              s0.seconds, s0.rms, s1.rms, s0.p95, s1.p95, 100 * r0.motion.slide_median_m,
+              100 * r1.motion.slide_median_m, 100 * r0.motion.slide_max_m, 100 * r1.motion.slide_max_m);
+  EXPECT_GT(s0.rms, 0.035);  // the root lock alone leaves the double-support share (the test needs it to mean anything)
+  EXPECT_LT(s1.rms, 0.020);
+  EXPECT_LT(s1.p95, 0.040);
+  EXPECT_LT(r1.motion.slide_median_m, 0.0025);
+}
+
+// What the leg lock changes: the thighs and shanks only, by a few degrees; every other segment keeps the
+// root-locked clip's orientation and rates exactly (the feet too: a planted foot rolls as captured), the pelvis and
+// everything above the hips keep their positions, and the joints stay connected (propagate_chain).
+TEST(LegLock, TurnsTheThighsAndShanksOnly) {
+  const SessionTruth root(walk(), root_only()), legs(walk(), bare(true));
+  const model::SkeletonModel& m = walk().model();
+  std::vector<bool> leg(static_cast<std::size_t>(m.segment_count()), false);
+  for (const char* name : {"RightUpperLeg", "RightLowerLeg", "LeftUpperLeg", "LeftLowerLeg"}) {
+    leg[m.find_segment(name)->slot()] = true;
+  }
+  std::vector<SegmentState> a, b;
+  double turned = 0.0, foot_moved = 0.0;
+  for (double t = 0.0; t < walk().t_end_s(); t += 0.0173) {
+    root.evaluate(t, a);
+    legs.evaluate(t, b);
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const double angle = Eigen::AngleAxisd(a[i].q_GB.conjugate() * b[i].q_GB).angle();
+      if (leg[i]) {
+        turned = std::max(turned, angle);
+        continue;
+      }
+      EXPECT_LT(angle, 1e-12) << m.segment(model::SegmentIndex(static_cast<int>(i))).name << " " << t;
+      EXPECT_LT((b[i].w_B - a[i].w_B).norm(), 1e-9);
+      EXPECT_LT((b[i].dw_B - a[i].dw_B).norm(), 1e-7);
+      const std::string& name = m.segment(model::SegmentIndex(static_cast<int>(i))).name;
+      if (name.find("Foot") != std::string::npos) {
+        foot_moved = std::max(foot_moved, (b[i].p_G - a[i].p_G).norm());
+        EXPECT_LT(std::abs(b[i].p_G.z() - a[i].p_G.z()), 2e-3) << name << " " << t;  // moved horizontally
+      } else if (name.find("Toe") == std::string::npos) {
+        EXPECT_LT((b[i].p_G - a[i].p_G).norm(), 1e-9) << name << " " << t;
+      }
+    }
+  }
+  std::printf("leg lock on the walk: thighs and shanks turned by up to %.2f deg, feet moved by up to %.1f cm\n",
+              turned * 180.0 / std::numbers::pi, 100.0 * foot_moved);
+  EXPECT_GT(foot_moved, 0.003);                       // it does something
+  EXPECT_LT(foot_moved, 0.10);                        // a residual slide, not a new gait
+  EXPECT_LT(turned, 8.0 * std::numbers::pi / 180.0);  // a few degrees
+}
+
+// The legs' rates are exact derivatives of their orientations and the feet's accelerations of their velocities
+// (the IMU synthesis integrates them): central differences over 0.1 ms of the leg-locked truth against its own
+// w_B, dw_B, v and a, on every leg segment over the whole walk, and continuity across the lock's grid nodes.
+TEST(LegLock, RatesAreExactDerivatives) {
+  const SessionTruth legs(walk(), bare(true));
+  const model::SkeletonModel& m = walk().model();
+  std::vector<std::size_t> idx;
+  for (const char* name : {"RightUpperLeg", "RightLowerLeg", "RightFoot", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot"}) {
+    idx.push_back(m.find_segment(name)->slot());
+  }
+  std::vector<SegmentState> x0, x1, x2;
+  const double h = 1e-4;
+  double w_err = 0.0, dw_err = 0.0, v_err = 0.0, a_err = 0.0, dw_max = 0.0;
+  for (double t = 0.01; t < walk().t_end_s() - 0.01; t += 0.0021) {
+    legs.evaluate(t - h, x0);
+    legs.evaluate(t, x1);
+    legs.evaluate(t + h, x2);
+    for (const std::size_t i : idx) {
+      const Vector3d w_num = math::log_quat(x0[i].q_GB.conjugate() * x2[i].q_GB) / (2 * h);
+      w_err = std::max(w_err, (w_num - x1[i].w_B).norm());
+      dw_err = std::max(dw_err, ((x2[i].w_B - x0[i].w_B) / (2 * h) - x1[i].dw_B).norm());
+      dw_max = std::max(dw_max, x1[i].dw_B.norm());
+      v_err = std::max(v_err, ((x2[i].p_G - x0[i].p_G) / (2 * h) - x1[i].v_G).norm());
+      a_err = std::max(a_err, ((x2[i].v_G - x0[i].v_G) / (2 * h) - x1[i].a_G).norm());
+    }
+  }
+  std::printf("leg lock derivatives: central-difference mismatch w %.2e rad/s, dw %.2e rad/s^2 (|dw| max %.0f), "
+              "v %.2e m/s, a %.2e m/s^2\n", w_err, dw_err, dw_max, v_err, a_err);
+  // The lock's 0.25 ms stencil has a truncation of (h^2 / 6) |d3 w| (measured 8e-6 rad/s, 4e-6 m/s: it scales as h^2,
+  // 1.5e-4 rad/s at 1 ms), the test's 0.1 ms differences their own on dw and a (5e-3 rad/s^2 of |dw| up to 200,
+  // 2e-3 m/s^2): bounds at 10x, still far below a gyro's noise (1e-2 rad/s) and an accelerometer's (1e-2 m/s^2).
+  EXPECT_LT(w_err, 1e-4);
+  EXPECT_LT(v_err, 1e-4);
+  EXPECT_LT(dw_err, 0.05);
+  EXPECT_LT(a_err, 0.02);
 }
 
 }  // namespace

@@ -337,11 +337,11 @@ TEST(SessionTruth, UntilPathHoldsTheLastPoseToThePathsEnd) {
     EXPECT_LE(tau, walk().t_end_s() + 1e-12);
     last = tau;
   }
-  // In the hold, the relative pose is frozen: the joint rotations equal those of the clip's last frame.
+  // In the hold, the relative pose is frozen: the joint rotations equal those at the motion's end.
   std::vector<SegmentState> h1, h2, end;
   s.evaluate(0.5 * (s.phases().back().t_start_s + s.t_end_s()), h1);
   s.evaluate(s.t_end_s(), h2);
-  walk().evaluate(walk().t_end_s(), end);
+  s.evaluate(motion.t_end_s, end);  // the session's own last motion state (the foot lock's legs differ from the clip)
   for (std::size_t i = 1; i < h1.size(); ++i) {
     const std::size_t parent = s.model().segments()[i].parent.slot();
     const Quaterniond r1 = h1[parent].q_GB.conjugate() * h1[i].q_GB;
@@ -393,11 +393,17 @@ TEST(SessionTruth, DerivativesAreExactInEveryPhase) {
     std::printf("%-22s FD mismatch at h = 1e-5 / 1e-6 s: v %.1e / %.1e, a %.1e / %.1e, w %.1e / %.1e, "
                 "dw %.1e / %.1e\n",
                 c.name.c_str(), m1.v, m2.v, m1.a, m2.a, m1.w, m2.w, m1.dw, m2.dw);
-    const auto converges = [](double e1, double e2) { return e2 < 1e-6 && (e2 < 1e-7 || e1 / e2 > 30.0); };
-    EXPECT_TRUE(converges(m1.v, m2.v)) << c.name;
-    EXPECT_TRUE(converges(m1.a, m2.a)) << c.name;
-    EXPECT_TRUE(converges(m1.w, m2.w)) << c.name;
-    EXPECT_TRUE(converges(m1.dw, m2.dw)) << c.name;
+    // Exact derivatives: the mismatch shrinks with h or sits at a rounding floor. The floor is 1e-7 for v and w; for
+    // a and dw (differences of v and w) 1e-6, because the foot lock's legs take their rates from Richardson
+    // differences over 0.25 ms (sim/session_truth.cpp): accurate to ~1e-9, they carry ~1e-12 of rounding that the
+    // 2 us difference here amplifies to a few 1e-7 (measured 3e-8 .. 5.5e-7; an inexact rate shows as 1e-5 and more).
+    const auto converges = [](double e1, double e2, double floor) {
+      return e2 < 1e-6 && (e2 < floor || e1 / e2 > 30.0);
+    };
+    EXPECT_TRUE(converges(m1.v, m2.v, 1e-7)) << c.name;
+    EXPECT_TRUE(converges(m1.a, m2.a, 1e-6)) << c.name;
+    EXPECT_TRUE(converges(m1.w, m2.w, 1e-7)) << c.name;
+    EXPECT_TRUE(converges(m1.dw, m2.dw, 1e-6)) << c.name;
   }
 }
 
@@ -481,7 +487,9 @@ void expect_strapdown_converges(const SessionTruth& s) {
   EXPECT_LT(e1.q, 1e-6);
   EXPECT_LT(e2.q, e1.q / 8);
   EXPECT_LT(e1.p, 1e-4);
-  EXPECT_LT(e2.p, e1.p / 8);
+  // Fourth order down to the rounding floor of a double-precision integration over seconds (~1e-9 m: a session
+  // whose junctions keep the feet off grazing cuts reaches it already at 1000 Hz, 1.4e-9 m).
+  EXPECT_LT(e2.p, std::max(e1.p / 8, 1e-8));
 }
 
 TEST(SessionTruth, StrapdownReproducesTheTruth) {
