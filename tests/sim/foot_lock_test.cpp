@@ -136,8 +136,9 @@ PivotSpeed pivot_speed(const SessionTruth& rule, const SessionTruth& s, double g
 // In stance a foot's contact point stops sliding. Off, the walk's mocap skate (4-12 cm/s RMS in the docs table
 // for every landmark in contact). On, what is left is mostly double support, where the one translation moves both
 // feet alike and half their relative slide stays on each, plus the soft weights' edges at heel strike and toe-off
-// (a 10 ms low-pass instead of 30 ms changes the RMS by 0.005 m/s only). The bounds sit at ~1.3x the measured
-// figures (0.043 and 0.100 m/s, printed) and under the uncorrected ones (0.090, 0.140). The skate report's
+// (a 10 ms low-pass instead of 30 ms changes the RMS by 0.005 m/s only). The bounds sit at ~1.3x the root lock's
+// figures (0.043 and 0.100 m/s; with the default leg lock, printed: 0.014 and 0.029, LegLock.*) and under the
+// uncorrected ones (0.090, 0.140). The skate report's
 // every-landmark figures keep the rigid foot's roll (a heel rising about the toe moves while still within 3 cm),
 // which no translation can remove: there the slide per stance is the figure that drops.
 TEST(FootLock, PlantedFeetStayPlanted) {
