@@ -381,7 +381,10 @@ const config::Schema<ContactParams>& contact_schema() {
           .add("floor_z_m", &C::floor_z_m, "m", "floor plane height in G")
           .add("height_threshold_m", &C::height_threshold_m, "m", "contact: height above the floor below this",
                {1e-6, 1.0})
-          .add("speed_threshold_mps", &C::speed_threshold_mps, "m/s", "contact: speed below this", {1e-6, 100.0});
+          .add("speed_threshold_mps", &C::speed_threshold_mps, "m/s", "contact: speed below this", {1e-6, 100.0})
+          .add("raised_ground", &C::raised_ground,
+               "off the floor, the lowest candidate is the ground (contact there: also not in free fall); false: "
+               "the floor plane only");
   return s;
 }
 

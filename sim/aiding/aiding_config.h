@@ -157,6 +157,10 @@ struct ContactParams {
   double floor_z_m = 0.0;             // m, the floor plane z = floor_z_m in G
   double height_threshold_m = 0.03;   // m, contact when the landmark is less than this above the floor ...
   double speed_threshold_mps = 0.25;  // m/s, ... and moves slower than this
+  // Off the floor (no candidate within height_threshold_m + 1 cm of it: stairs, a step, raised ground, flight) the
+  // ground is the lowest candidate, and a landmark there is in contact when it also is not in free fall (|a| below
+  // half of g). false: the floor plane only (a subject on raised ground has no contact at all).
+  bool raised_ground = true;
 };
 
 struct AidingConfig {

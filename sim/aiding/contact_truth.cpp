@@ -4,9 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace kt::sim::aiding {
+
+namespace {
+constexpr double kRaisedMargin = 0.01;  // m: off the floor when every candidate is this far above the threshold
+constexpr double kFreeFall = 4.903;     // m/s^2, half of g: a supported landmark accelerates less than this
+}  // namespace
 
 double smoothstep(double x) {
   const double c = std::clamp(x, 0.0, 1.0);
@@ -35,6 +41,9 @@ void ContactTruth::evaluate(const std::vector<SegmentState>& states, std::vector
   if (out.size() != landmarks_.size()) out.resize(landmarks_.size());
   const double h0 = params_.height_threshold_m;
   const double s0 = params_.speed_threshold_mps;
+  thread_local std::vector<double> accel;
+  accel.resize(landmarks_.size());
+  double low = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < landmarks_.size(); ++i) {
     const model::Landmark& l = model_->landmark(landmarks_[i]);
     const PointState p = point_state(states[l.segment.slot()], l.p_B);
@@ -42,8 +51,23 @@ void ContactTruth::evaluate(const std::vector<SegmentState>& states, std::vector
     c.p_G = p.p_G;
     c.height_m = p.p_G.z() - params_.floor_z_m;
     c.speed_mps = p.v_G.norm();
-    c.in_contact = c.height_m < h0 && c.speed_mps < s0;
-    c.weight = smoothstep(1.0 - std::max(c.height_m, 0.0) / (2.0 * h0)) * smoothstep(1.0 - c.speed_mps / (2.0 * s0));
+    accel[i] = p.a_G.norm();
+    if (std::isfinite(c.height_m)) low = std::min(low, c.height_m);
+  }
+  // Raised ground: nothing within reach of the floor, so the lowest candidate stands on something (or flies).
+  const bool raised = params_.raised_ground && std::isfinite(low) && low > h0 + kRaisedMargin;
+  for (std::size_t i = 0; i < landmarks_.size(); ++i) {
+    LandmarkContact& c = out[i];
+    double supported = 1.0;
+    if (raised) {
+      c.height_m -= low;
+      supported = smoothstep(1.0 - accel[i] / (2.0 * kFreeFall));
+      c.in_contact = c.height_m < h0 && c.speed_mps < s0 && accel[i] < kFreeFall;
+    } else {
+      c.in_contact = c.height_m < h0 && c.speed_mps < s0;
+    }
+    c.weight = smoothstep(1.0 - std::max(c.height_m, 0.0) / (2.0 * h0)) * smoothstep(1.0 - c.speed_mps / (2.0 * s0)) *
+               supported;
   }
 }
 

@@ -8,6 +8,10 @@
 //     speed  s_l = |v_l|                       (m/s, full 3-D speed)
 //     in_contact_l  <=>  h_l < height_threshold_m  AND  s_l < speed_threshold_mps
 //
+// Raised ground (raised_ground, default true): when no candidate is within height_threshold_m + 1 cm of the floor
+// (stairs, a step, raised ground, flight), h_l counts from the lowest candidate instead, and contact also needs
+// |a_l| < g / 2 (a point in free fall accelerates at g: the apex of a jump is slow but not supported); the weight
+// then carries S(1 - |a_l| / g) as well.
 // Defaults: 0.03 m and 0.25 m/s (why: docs/aiding_synthesis.md). The per-foot load weight used by the insoles is a
 // smooth version of the same test, so that the simulated force has no steps:
 //     w_l = S(1 - max(h_l, 0) / (2 height_threshold_m)) * S(1 - s_l / (2 speed_threshold_mps)),

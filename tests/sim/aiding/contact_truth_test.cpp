@@ -17,12 +17,17 @@ RigidPoseSource::Motion lifted(double dz, Eigen::Vector3d v = Eigen::Vector3d::Z
           [=](double) { return v; }, [](double) { return Eigen::Vector3d::Zero().eval(); }};
 }
 
-std::vector<LandmarkContact> contacts_at(const KinematicSource& source, double t) {
+std::vector<LandmarkContact> contacts_at(const KinematicSource& source, double t, const ContactParams& params = {}) {
   std::vector<SegmentState> states;
   source.evaluate(t, states);
   std::vector<LandmarkContact> out;
-  ContactTruth(source.model()).evaluate(states, out);
+  ContactTruth(source.model(), params).evaluate(states, out);
   return out;
+}
+ContactParams floor_only() {
+  ContactParams p;
+  p.raised_ground = false;
+  return p;
 }
 
 bool is_floor_landmark(const std::string& name) {
@@ -57,7 +62,7 @@ TEST(ContactTruth, ThresholdsAreStrictAndBothApply) {
   EXPECT_NEAR(fast.speed_mps, 0.3, 1e-12);
   // Smooth weight: 1/4 on both thresholds, 0 beyond twice a threshold.
   EXPECT_NEAR(contacts_at(RigidPoseSource(1.0, 0.0, lifted(0.03, {0.25, 0, 0})), 0.0)[heel].weight, 0.25, 1e-9);
-  EXPECT_DOUBLE_EQ(contacts_at(RigidPoseSource(1.0, 0.0, lifted(0.061)), 0.0)[heel].weight, 0.0);
+  EXPECT_DOUBLE_EQ(contacts_at(RigidPoseSource(1.0, 0.0, lifted(0.061)), 0.0, floor_only())[heel].weight, 0.0);
   // A configured floor.
   ContactParams raised;
   raised.floor_z_m = 0.5;
@@ -67,6 +72,38 @@ TEST(ContactTruth, ThresholdsAreStrictAndBothApply) {
   ContactTruth(human23(), raised).evaluate(states, out);
   EXPECT_TRUE(out[heel].in_contact);
   EXPECT_THROW(ContactTruth(human23(), ContactParams{0.0, -1.0, 0.25}), std::invalid_argument);
+}
+
+// Off the floor the lowest candidate is the ground: a subject standing still on a 0.3 m platform has its heels and
+// toes in contact there (height 0 above it, full weight), as on the floor; in free fall at the same place and speed
+// (the apex of a jump: at rest for an instant, accelerating at g) it has none; moving at 0.3 m/s it has none (the
+// speed test still applies). raised_ground false: the floor plane only, nothing in contact up there.
+TEST(ContactTruth, RaisedGroundIsTheLowestCandidateWhenNotInFreeFall) {
+  const ContactTruth truth(human23());
+  const std::vector<std::string> names = truth.landmark_names();
+  const RigidPoseSource still(1.0, 0.0, lifted(0.3));
+  const RigidPoseSource apex(1.0, 0.0,
+                             {[](double t) { return Eigen::Vector3d(0, 0, 0.3 - 0.5 * 9.81 * t * t); },
+                              [](double t) { return Eigen::Vector3d(0, 0, -9.81 * t); },
+                              [](double) { return Eigen::Vector3d(0, 0, -9.81); }});
+  const RigidPoseSource sliding(1.0, 0.0, lifted(0.3, {0.3, 0, 0}));
+  const std::vector<LandmarkContact> up = contacts_at(still, 0.0), off = contacts_at(still, 0.0, floor_only());
+  const std::vector<LandmarkContact> fall = contacts_at(apex, 0.0), fast = contacts_at(sliding, 0.0);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    EXPECT_EQ(up[i].in_contact, is_floor_landmark(names[i])) << names[i];
+    EXPECT_FALSE(off[i].in_contact) << names[i];
+    EXPECT_FALSE(fall[i].in_contact) << names[i];
+    EXPECT_FALSE(fast[i].in_contact) << names[i];
+    EXPECT_DOUBLE_EQ(fall[i].weight, 0.0) << names[i];
+    if (is_floor_landmark(names[i])) {
+      EXPECT_NEAR(up[i].height_m, 0.0, 1e-9) << names[i];
+      EXPECT_DOUBLE_EQ(up[i].weight, 1.0) << names[i];
+      EXPECT_NEAR(off[i].height_m, 0.3, 1e-9) << names[i];
+      EXPECT_NEAR(up[i].p_G.z(), 0.3, 1e-9) << names[i];
+    }
+  }
+  // Within 4 cm of the floor (the threshold plus 1 cm) the floor stays the ground: 3.5 cm up is not a contact.
+  EXPECT_FALSE(contacts_at(RigidPoseSource(1.0, 0.0, lifted(0.035)), 0.0)[0].in_contact);
 }
 
 TEST(ContactTruth, EvaluateReusesItsOutput) {
