@@ -175,6 +175,8 @@ constexpr double kLockHeightEdge = 0.01;        // m, W_z falls from 1 at kPlant
 constexpr double kLockSpeedEdge = 0.10;         // m/s, W_v falls from 1 at kPlantedSpeed to 0 this much faster
 constexpr double kLockSigma = 0.030;            // s, the Gaussian low-pass (-3 dB at 0.1325 / sigma = 4.4 Hz)
 constexpr double kLockPivotBand = 0.005;        // m, the soft minimum that picks a foot's lowest landmark
+constexpr double kStepMin = 0.01;               // m, a foot with less to go in the calibration transition slides
+constexpr double kStepFlex = 0.5;               // rad, the stepping thigh's forward turn at mid-step
 constexpr double kLegReturn = 0.10;             // s, a leg's offset decays with this time constant off the ground
 constexpr double kLegSigma = 0.015;             // s, the legs' low-pass (-3 dB at 8.8 Hz: a heel strike's stop)
 constexpr double kLegStencil = 2.5e-4;          // s, the central differences of the legs' rotations
@@ -284,7 +286,7 @@ LegPose leg_pose(const std::vector<SegmentState>& x, const LockLeg& leg, double 
 }
 
 void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quaterniond& d_thigh,
-               Quaterniond& d_shank, double* phi0_out = nullptr) {
+               Quaterniond& d_shank, double* phi0_out = nullptr, bool fade = true) {
   const Vector3d a = x.K - x.H, b = x.A - x.K, c = a + b, target = c + delta;
   const Vector3d n = (x.q_shank * leg.hinge_B).normalized();
   const Vector3d b_par = n.dot(b) * n, b_perp = b - b_par, nb = n.cross(b);
@@ -293,7 +295,7 @@ void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quat
   if (phi0_out != nullptr) *phi0_out = phi0;
   double beta = 0.0;
   const double flexion = leg.bend * phi0;  // > 0: the knee flexed the clip's usual way
-  if (M > 1e-9 && flexion > 0.0) {
+  if (M > 1e-9 && (flexion > 0.0 || !fade)) {
     // In y = 1 - cos(beta - phi0), computed so that a knee near straight (y -> 0) loses no precision (the rates are
     // differences of this solution, docs: rounding here is what they carry): y_orig = 1 - P / M = Q^2 / (M (M + P)),
     // the change dy = -(|target|^2 - |c|^2) / 2M with |target|^2 - |c|^2 = (2 c + delta) . delta, and the angle
@@ -308,7 +310,7 @@ void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quat
     y_eff = std::clamp(y_eff, 0.0, 2.0);
     // The branch that continues the clip's knee (beta = 0 at delta = 0), faded in over the first kKneeFade of
     // flexion (a quintic smoothstep, C2): a straight or hyperextended knee is not bent, only turned at the hip.
-    const double r = std::min(1.0, flexion / kKneeFade);
+    const double r = fade ? std::min(1.0, flexion / kKneeFade) : 1.0;
     beta = (phi0 - leg.bend * 2.0 * std::asin(std::sqrt(0.5 * y_eff))) * r * r * r * (10.0 - 15.0 * r + 6.0 * r * r);
   }
   const Quaterniond knee(Eigen::AngleAxisd(beta, n));
@@ -316,6 +318,96 @@ void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quat
   const Quaterniond hip = Quaterniond::FromTwoVectors(c_new, target);
   d_thigh = hip;
   d_shank = hip * knee;
+}
+
+// The legs of a model: for each foot (its floor landmarks, grouped as `foot`), the segment that is (or is above)
+// every one of its landmarks' segments, and the two above it. A foot without such a chain (a model without legs)
+// has no leg.
+std::vector<LockLeg> find_legs(const model::SkeletonModel& m, const std::vector<model::LandmarkIndex>& floor,
+                               const std::vector<int>& foot, int feet) {
+  std::vector<LockLeg> legs;
+  for (int f = 0; f < feet; ++f) {
+    std::vector<model::SegmentIndex> segs;
+    for (std::size_t l = 0; l < floor.size(); ++l) {
+      if (foot[l] == f) segs.push_back(m.landmark(floor[l]).segment);
+    }
+    const auto above_or_is = [&](model::SegmentIndex up, model::SegmentIndex s) {
+      for (; s.valid(); s = m.segment(s).parent) {
+        if (s == up) return true;
+      }
+      return false;
+    };
+    model::SegmentIndex top;
+    for (const model::SegmentIndex s : segs) {
+      if (std::all_of(segs.begin(), segs.end(), [&](model::SegmentIndex o) { return above_or_is(s, o); })) top = s;
+    }
+    if (!top.valid()) continue;
+    LockLeg leg;
+    leg.foot = f;
+    leg.foot_segment = top;
+    leg.shank = m.segment(top).parent;
+    if (!leg.shank.valid()) continue;
+    leg.thigh = m.segment(leg.shank).parent;
+    if (!leg.thigh.valid()) continue;
+    if (const auto knee = m.proximal_joint(leg.shank); knee && m.joint(*knee).type == model::JointType::kHinge) {
+      leg.hinge_B = m.joint(*knee).hinge_axis_B.normalized();
+    }
+    legs.push_back(leg);
+  }
+  return legs;
+}
+
+// The floor landmarks grouped into feet by their name's side (Right*, Left*; any other landmark is a foot of its
+// own): foot[l] per landmark, and the number of feet.
+int foot_groups(const model::SkeletonModel& m, const std::vector<model::LandmarkIndex>& floor, std::vector<int>& foot) {
+  std::vector<std::string> sides;
+  foot.assign(floor.size(), 0);
+  for (std::size_t l = 0; l < floor.size(); ++l) {
+    const std::string& name = m.landmark(floor[l]).name;
+    std::string side = name.rfind("Right", 0) == 0 ? "Right" : name.rfind("Left", 0) == 0 ? "Left" : name;
+    const auto it = std::find(sides.begin(), sides.end(), side);
+    foot[l] = static_cast<int>(it - sides.begin());
+    if (it == sides.end()) sides.push_back(side);
+  }
+  return static_cast<int>(sides.size());
+}
+
+// Moves one leg's foot segment by the offset d (with its first two derivatives dv, da) through the two-bone
+// solution, the foot keeping its orientation: premultiplies the thigh's and the shank's orientations and adds the
+// rotations' rates. The rates: the solution on the states' and the offset's second-order Taylor curves about t (so
+// they carry exactly the first and second derivatives of what the solution depends on), by central differences
+// over kLegStencil and twice it, combined by Richardson extrapolation: what is left is the solution's own O(h^4)
+// (below 1e-9 rad/s), rounding 1e-16 / h^2 ~ 2e-9 rad/s^2. Positions are the caller's (propagate_chain after all
+// legs: every leg reads its own segments only).
+void offset_leg(std::vector<SegmentState>& out, const LockLeg& leg, const Vector3d& dd, const Vector3d& dv,
+                const Vector3d& da, bool fade) {
+  const double h = kLegStencil;
+  constexpr double kOffsets[4] = {-2.0, -1.0, 1.0, 2.0};
+  Quaterniond rot[2], at[4][2];
+  solve_leg(leg_pose(out, leg), leg, dd, rot[0], rot[1], nullptr, fade);
+  for (int k = 0; k < 4; ++k) {
+    const double tau = kOffsets[k] * h;
+    solve_leg(leg_pose(out, leg, tau), leg, dd + dv * tau + 0.5 * da * tau * tau, at[k][0], at[k][1], nullptr, fade);
+  }
+  Vector3d omega[2], alpha[2];
+  for (int i = 0; i < 2; ++i) {
+    Vector3d phi[4];
+    for (int k = 0; k < 4; ++k) phi[k] = math::log_quat(at[k][i] * rot[i].conjugate());
+    const Vector3d w1 = (phi[2] - phi[1]) / (2.0 * h), w2 = (phi[3] - phi[0]) / (4.0 * h);
+    const Vector3d a1 = (phi[2] + phi[1]) / (h * h), a2 = (phi[3] + phi[0]) / (4.0 * h * h);
+    omega[i] = (4.0 * w1 - w2) / 3.0;
+    alpha[i] = (4.0 * a1 - a2) / 3.0;
+  }
+  const model::SegmentIndex seg[2] = {leg.thigh, leg.shank};
+  for (int i = 0; i < 2; ++i) {
+    SegmentState& s = out[seg[i].slot()];
+    const Eigen::Matrix3d R0 = s.q_GB.toRotationMatrix();
+    const Vector3d w_G0 = rot[i] * (R0 * s.w_B), dw_G0 = rot[i] * (R0 * s.dw_B);
+    s.q_GB = (rot[i] * s.q_GB).normalized();
+    const Eigen::Matrix3d Rt = s.q_GB.toRotationMatrix().transpose();
+    s.w_B = Rt * (w_G0 + omega[i]);
+    s.dw_B = Rt * (dw_G0 + alpha[i] + omega[i].cross(w_G0));
+  }
 }
 
 // A clip with its root (and so the whole body) translated horizontally by d(t), and each leg's foot moved by its
@@ -334,19 +426,8 @@ class FootLockedClip final : public KinematicSource {
     };
     // The feet: floor landmarks grouped by their name's side (Right*, Left*; any other landmark is a foot of its
     // own).
-    std::vector<int> foot(floor.size());
-    int feet = 0;
-    {
-      std::vector<std::string> sides;
-      for (std::size_t l = 0; l < floor.size(); ++l) {
-        const std::string& name = m.landmark(floor[l]).name;
-        std::string side = name.rfind("Right", 0) == 0 ? "Right" : name.rfind("Left", 0) == 0 ? "Left" : name;
-        const auto it = std::find(sides.begin(), sides.end(), side);
-        foot[l] = static_cast<int>(it - sides.begin());
-        if (it == sides.end()) sides.push_back(side);
-      }
-      feet = static_cast<int>(sides.size());
-    }
+    std::vector<int> foot;
+    const int feet = foot_groups(m, floor, foot);
     std::vector<PointState> ps(floor.size());
     std::vector<double> w(floor.size());
     std::vector<model::LandmarkIndex> candidates;  // the other contact candidates (hands, knees)
@@ -423,37 +504,7 @@ class FootLockedClip final : public KinematicSource {
     }
     root_ = SmoothOffset(u, h_);
     if (!legs) return;
-    // The legs: for each foot, the segment that is (or is above) every one of its landmarks' segments, and the two
-    // above it. A foot without such a chain (a model without legs) keeps the root's lock alone.
-    for (int f = 0; f < feet; ++f) {
-      std::vector<model::SegmentIndex> segs;
-      for (std::size_t l = 0; l < floor.size(); ++l) {
-        if (foot[l] == f) segs.push_back(m.landmark(floor[l]).segment);
-      }
-      const auto above_or_is = [&](model::SegmentIndex up, model::SegmentIndex s) {
-        for (; s.valid(); s = m.segment(s).parent) {
-          if (s == up) return true;
-        }
-        return false;
-      };
-      model::SegmentIndex top;
-      for (const model::SegmentIndex s : segs) {
-        if (std::all_of(segs.begin(), segs.end(), [&](model::SegmentIndex o) { return above_or_is(s, o); })) top = s;
-      }
-      if (!top.valid()) continue;
-      LockLeg leg;
-      leg.foot = f;
-      leg.foot_segment = top;
-      leg.shank = m.segment(top).parent;
-      if (!leg.shank.valid()) continue;
-      leg.thigh = m.segment(leg.shank).parent;
-      if (!leg.thigh.valid()) continue;
-      if (const auto knee = m.proximal_joint(leg.shank);
-          knee && m.joint(*knee).type == model::JointType::kHinge) {
-        leg.hinge_B = m.joint(*knee).hinge_axis_B.normalized();
-      }
-      legs_.push_back(leg);
-    }
+    legs_ = find_legs(m, floor, foot, feet);
     if (legs_.empty()) return;
     // Per leg: delta_f' = -W_f V_f on the root-locked clip (the foot's residual slide: the other foot's share in
     // double support, the root low-pass's lag) and -(1 - W_f) delta_f / kLegReturn off the ground (the swing foot
@@ -488,42 +539,12 @@ class FootLockedClip final : public KinematicSource {
   void evaluate(double t_s, std::vector<SegmentState>& out) const override {
     root_locked(t_s, out);
     if (legs_.empty() || !std::isfinite(t_s)) return;
-    // The legs' rotations and their rates: the solution on the states' and the offset's second-order Taylor curves
-    // about t (so the rates carry exactly the first and second derivatives of what the solution depends on), by
-    // central differences over kLegStencil and twice it, combined by Richardson extrapolation: what is left is the
-    // solution's own O(h^4) (below 1e-9 rad/s), rounding 1e-16 / h^2 ~ 2e-9 rad/s^2.
-    const double h = kLegStencil;
-    constexpr double kOffsets[4] = {-2.0, -1.0, 1.0, 2.0};
-    const model::SkeletonModel& m = clip_.model();
     Vector3d dd, dv, da;
     for (const LockLeg& leg : legs_) {
       leg.delta.at(t_s, dd, dv, da);
-      Quaterniond rot[2], at[4][2];
-      solve_leg(leg_pose(out, leg), leg, dd, rot[0], rot[1]);
-      for (int k = 0; k < 4; ++k) {
-        const double tau = kOffsets[k] * h;
-        solve_leg(leg_pose(out, leg, tau), leg, dd + dv * tau + 0.5 * da * tau * tau, at[k][0], at[k][1]);
-      }
-      Vector3d omega[2], alpha[2];
-      for (int i = 0; i < 2; ++i) {
-        Vector3d phi[4];
-        for (int k = 0; k < 4; ++k) phi[k] = math::log_quat(at[k][i] * rot[i].conjugate());
-        const Vector3d w1 = (phi[2] - phi[1]) / (2.0 * h), w2 = (phi[3] - phi[0]) / (4.0 * h);
-        const Vector3d a1 = (phi[2] + phi[1]) / (h * h), a2 = (phi[3] + phi[0]) / (4.0 * h * h);
-        omega[i] = (4.0 * w1 - w2) / 3.0;
-        alpha[i] = (4.0 * a1 - a2) / 3.0;
-      }
-      const model::SegmentIndex seg[2] = {leg.thigh, leg.shank};
-      for (int i = 0; i < 2; ++i) {
-        SegmentState& s = out[seg[i].slot()];
-        const Eigen::Matrix3d R0 = s.q_GB.toRotationMatrix();
-        const Vector3d w_G0 = rot[i] * (R0 * s.w_B), dw_G0 = rot[i] * (R0 * s.dw_B);
-        s.q_GB = (rot[i] * s.q_GB).normalized();
-        const Eigen::Matrix3d Rt = s.q_GB.toRotationMatrix().transpose();
-        s.w_B = Rt * (w_G0 + omega[i]);
-        s.dw_B = Rt * (dw_G0 + alpha[i] + omega[i].cross(w_G0));
-      }
+      offset_leg(out, leg, dd, dv, da, true);
     }
+    const model::SkeletonModel& m = clip_.model();
     propagate_chain(m, out);
   }
 
@@ -560,6 +581,13 @@ std::vector<std::string> names_of(std::span<const MotionTruth* const> clips) {
 }
 
 }  // namespace
+
+// The legs that step through the transition from the calibration pose into the first clip (header comment,
+// "Stepping transition"): per segment, the leg it belongs to (the thigh and everything below it; -1: none).
+struct SteppingLegs {
+  std::vector<LockLeg> legs;
+  std::vector<int> leg_of;
+};
 
 const config::Schema<SessionOptions>& session_options_schema() {
   using O = SessionOptions;
@@ -716,6 +744,22 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
   }
 
   const bool calibrate = options_.calibration_pose != "none";
+  if (calibrate && options_.foot_lock && options_.foot_lock_legs) {
+    std::vector<int> foot;
+    const int feet = foot_groups(m, floor, foot);
+    auto legs = std::make_shared<SteppingLegs>();
+    legs->legs = find_legs(m, floor, foot, feet);
+    legs->leg_of.assign(static_cast<std::size_t>(m.segment_count()), -1);
+    for (int i = 0; i < m.segment_count(); ++i) {
+      for (model::SegmentIndex sgi(i); sgi.valid(); sgi = m.segment(sgi).parent) {
+        for (std::size_t l = 0; l < legs->legs.size(); ++l) {
+          if (legs->legs[l].thigh == sgi) legs->leg_of[static_cast<std::size_t>(i)] = static_cast<int>(l);
+        }
+        if (legs->leg_of[static_cast<std::size_t>(i)] >= 0) break;
+      }
+    }
+    if (legs->legs.size() == 2) stepping_ = legs;  // two legs: one steps while the other stands
+  }
   if (calibrate) {
     model::ReferencePose rp;
     try {
@@ -1010,6 +1054,81 @@ ClipTime SessionTruth::clip_at(double t_s) const {
   return {r.instance, c.clip_begin_s + tau};
 }
 
+void SessionTruth::step_feet(double u, std::vector<SegmentState>& out) const {
+  // The blend moves every foot along the floor from the calibration pose's place to the clip's first; a subject
+  // steps there instead. Each leg (its thigh and everything below) blends with its own S7 over its window of u, one
+  // leg after the other, the one whose foot has the longer way first (u in [0.1, 0.5], then [0.5, 0.9]; its way in
+  // the middle of the window, w in [0.3, 0.7]), and is lifted meanwhile: the thigh turned forward and the shank back
+  // by theta = kStepFlex 64 (w (1 - w))^3 about the thigh's lateral axis at calibration (a knee flexion of 2 theta:
+  // the foot up by ~4 cm at w = 0.3 and 0.7, ~11 cm at mid-step). Outside its
+  // window a leg stands as the calibration pose (before) or the clip (after) has it, and since the calibration pose
+  // stands at the clip root's horizontal start, its foot moves only by the pelvis's turn. A foot with less than
+  // kStepMin to go keeps the common blend.
+  const model::SkeletonModel& m = model();
+  const std::size_t n = static_cast<std::size_t>(m.segment_count());
+  const double T = options_.transition_s;
+  const SteppingLegs& st = *stepping_;
+  // The feet's ways: foot segment origins at s = 0 (the calibration pose) and at s = 1 (the clip's first state).
+  thread_local std::vector<SegmentState> end;
+  end.resize(n);
+  double way[2] = {0.0, 0.0};
+  Vector3d at0[2];
+  for (int e = 0; e < 2; ++e) {
+    for (std::size_t i = 0; i < n; ++i) {
+      end[i].q_GB = e == 0 ? from_q_[i] : (from_q_[i] * math::exp_quat(phi_[i])).normalized();
+      end[i].w_B.setZero();
+      end[i].dw_B.setZero();
+    }
+    end[0].p_G = from_root_[0] + (e == 0 ? 0.0 : 1.0) * root_delta_[0];
+    end[0].v_G.setZero();
+    end[0].a_G.setZero();
+    propagate_chain(m, end);
+    for (int l = 0; l < 2; ++l) {
+      const Vector3d p = end[st.legs[static_cast<std::size_t>(l)].foot_segment.slot()].p_G;
+      if (e == 0) at0[l] = p;
+      else way[l] = horizontal(p - at0[l]).norm();
+    }
+  }
+  const int first = way[1] > way[0] ? 1 : 0;
+  for (int l = 0; l < 2; ++l) {
+    if (way[l] < kStepMin) continue;
+    const double u0 = l == first ? 0.1 : 0.5, u1 = u0 + 0.4;
+    const double w = std::clamp((u - u0) / (u1 - u0), 0.0, 1.0);
+    const double dw = u > u0 && u < u1 ? 1.0 / ((u1 - u0) * T) : 0.0;
+    // The way is covered while the foot is up: S7 over the middle of the window (w in [0.3, 0.7], the lift above
+    // ~4 cm there).
+    double sl = 0.0, dsl = 0.0, ddsl = 0.0;
+    smoothstep7((w - 0.3) / 0.4, sl, dsl, ddsl);
+    dsl *= dw / 0.4;
+    ddsl *= dw * dw / 0.16;
+    const double g = w * (1.0 - w);
+    const double th = kStepFlex * 64.0 * g * g * g;
+    const double th1 = kStepFlex * 192.0 * g * g * (1.0 - 2.0 * w) * dw;
+    const double th2 = kStepFlex * 384.0 * g * (5.0 * w * w - 5.0 * w + 1.0) * dw * dw;
+    const LockLeg& leg = st.legs[static_cast<std::size_t>(l)];
+    const Vector3d axis = (from_q_[leg.thigh.slot()] * Vector3d::UnitZ()).normalized();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (st.leg_of[i] != l) continue;
+      SegmentState& o = out[i];
+      const Vector3d& phi = phi_[i];
+      o.q_GB = (from_q_[i] * math::exp_quat(sl * phi)).normalized();
+      o.w_B = dsl * phi;
+      o.dw_B = ddsl * phi;
+      const double sign = i == leg.thigh.slot() ? 1.0 : i == leg.shank.slot() ? -1.0 : 0.0;
+      if (sign == 0.0) continue;
+      // Premultiplied by E = Exp(sign th axis) (a fixed axis): w_G' = th' axis + E w_G, dw_G' = th'' axis +
+      // th' axis x (E w_G) + E dw_G.
+      const Eigen::Matrix3d R0 = o.q_GB.toRotationMatrix();
+      const Quaterniond E(Eigen::AngleAxisd(sign * th, axis));
+      const Vector3d w_G = E * (R0 * o.w_B), dw_G = E * (R0 * o.dw_B);
+      o.q_GB = (E * o.q_GB).normalized();
+      const Eigen::Matrix3d Rt = o.q_GB.toRotationMatrix().transpose();
+      o.w_B = Rt * (sign * th1 * axis + w_G);
+      o.dw_B = Rt * (sign * th2 * axis + sign * th1 * axis.cross(w_G) + dw_G);
+    }
+  }
+}
+
 void SessionTruth::evaluate_local(double t_s, std::vector<SegmentState>& out) const {
   const model::SkeletonModel& m = model();
   const std::size_t n = static_cast<std::size_t>(m.segment_count());
@@ -1034,6 +1153,7 @@ void SessionTruth::evaluate_local(double t_s, std::vector<SegmentState>& out) co
       o.w_B = ds * phi;
       o.dw_B = dds * phi;
     }
+    if (stepping_ && k == 0 && c.anchor < 0) step_feet((t_s - c.t_transition_s) / T, out);
     if (c.anchor < 0) {
       out[0].p_G = from_root_[k] + s * root_delta_[k];
       out[0].v_G = ds * root_delta_[k];

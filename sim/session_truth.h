@@ -106,8 +106,15 @@
 // saturated softly, tanh, 1 deg short of a straight knee; the knee's share fades in over its first 0.05 rad of
 // flexion, a quintic smoothstep, so a straight or hyperextended knee turns at the hip only), then the smallest
 // rotation about the hip that points the leg at the target. Thigh and shank are premultiplied by those global
-// rotations; their rates add the rotations' own, by central differences over 0.25 ms (omega = (L+ - L-) / 2h, alpha
-// = (L+ + L-) / h^2, L+- = Log(Delta(tau +- h) Delta(tau)^-1)); every position follows by propagate_chain.
+// rotations; their rates add the rotations' own: the solution on the states' and the offset's second-order Taylor
+// curves about tau, L(s) = Log(Delta(tau + s) Delta(tau)^-1) at s = +-h, +-2h (h = 0.25 ms), omega and alpha by
+// central differences combined by Richardson extrapolation (exact to O(h^4) and rounding); every position follows
+// by propagate_chain.
+// Stepping transition (with the leg lock and a calibration pose; docs/session_truth.md): in the transition into the
+// first clip each leg (thigh and below) whose foot has more than 1 cm to go blends with its own S7 over its window
+// (u in [0.1, 0.5] for the longer way, then [0.5, 0.9]; the way covered over w in [0.3, 0.7]) and is lifted by
+// turning the thigh forward and the shank back by 0.5 rad x 64 (w (1 - w))^3 about the thigh's lateral axis at
+// calibration (exact rates: a fixed axis), so the feet step to the clip's first stance instead of sliding there.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
@@ -233,6 +240,8 @@ struct ClipInstance {
   double drift_heading_rad = 0.0;
 };
 
+struct SteppingLegs;  // the legs that step through the calibration transition (session_truth.cpp)
+
 class SessionTruth : public KinematicSource {
  public:
   // A session over a sequence of clips, played in order (the same clip may appear many times), `repeat` times and
@@ -330,6 +339,8 @@ class SessionTruth : public KinematicSource {
 
   std::vector<const KinematicSource*> clips_;  // with foot_lock: the foot-locked clips (owned by locked_)
   std::vector<std::shared_ptr<const KinematicSource>> locked_;
+  std::shared_ptr<const SteppingLegs> stepping_;  // with foot_lock_legs and a calibration pose; else null
+  void step_feet(double u, std::vector<SegmentState>& out) const;
   SessionOptions options_;
   std::optional<Path> path_;
   std::vector<SessionPhase> phases_;

@@ -388,5 +388,61 @@ TEST(LegLock, RatesAreExactDerivatives) {
   EXPECT_LT(a_err, 0.02);
 }
 
+// The transition from the calibration pose into the clip: the blend alone slides the feet along the floor to the
+// clip's first stance (a contact any engine rightly holds); with the leg lock each foot that has a way to go steps
+// there, lifted, one after the other. Per floor landmark, the horizontal way it travels while down (below 3 cm)
+// during the transition: measured (printed) 30.2 cm before (the toe tips included), 1.8 cm after (a standing foot
+// moves with the pelvis's turn and tilt while the other steps); bound 2.5 cm. The lift: every landmark that moved
+// rose above 4 cm on the way (measured 11.6 cm).
+TEST(LegLock, FeetStepThroughTheCalibrationTransition) {
+  SessionOptions stepping;  // the defaults: npose, foot lock with legs
+  SessionOptions sliding = stepping;
+  sliding.foot_lock_legs = false;
+  const model::SkeletonModel& m = walk().model();
+  const auto measure = [&](const SessionTruth& s, double& slide_max, double& lift_min_of_movers) {
+    const SessionPhase* tr = nullptr;
+    for (const SessionPhase& ph : s.phases()) {
+      if (ph.label == "transition") {
+        tr = &ph;
+        break;
+      }
+    }
+    ASSERT_NE(tr, nullptr);
+    std::vector<SegmentState> x;
+    const std::vector<model::LandmarkIndex>& floor = walk().floor_landmarks();
+    std::vector<double> slide(floor.size(), 0.0), way(floor.size(), 0.0), top(floor.size(), -1.0);
+    std::vector<Vector3d> last(floor.size());
+    const double dt = 1.0 / 480.0;
+    for (double t = tr->t_start_s; t <= tr->t_end_s; t += dt) {
+      s.evaluate(t, x);
+      for (std::size_t l = 0; l < floor.size(); ++l) {
+        const model::Landmark& lm = m.landmark(floor[l]);
+        const Vector3d p = point_state(x[lm.segment.slot()], lm.p_B).p_G;
+        if (t > tr->t_start_s) {
+          const double d = std::hypot(p.x() - last[l].x(), p.y() - last[l].y());
+          way[l] += d;
+          if (p.z() < 0.03) slide[l] += d;
+        }
+        top[l] = std::max(top[l], p.z());
+        last[l] = p;
+      }
+    }
+    slide_max = *std::max_element(slide.begin(), slide.end());
+    lift_min_of_movers = 1.0;
+    for (std::size_t l = 0; l < floor.size(); ++l) {
+      if (way[l] > 0.02) lift_min_of_movers = std::min(lift_min_of_movers, top[l]);
+    }
+  };
+  double slide0 = 0.0, slide1 = 0.0, lift0 = 0.0, lift1 = 0.0;
+  measure(SessionTruth(walk(), sliding), slide0, lift0);
+  measure(SessionTruth(walk(), stepping), slide1, lift1);
+  std::printf("calibration transition: most a floor landmark slides while down: blend %.1f cm, stepping %.1f cm; "
+              "lowest top of a moving landmark: blend %.1f cm, stepping %.1f cm\n",
+              100 * slide0, 100 * slide1, 100 * lift0, 100 * lift1);
+  EXPECT_GT(slide0, 0.05);  // the case this is for: the blend drags a foot by centimetres
+  EXPECT_LT(slide1, 0.025);
+  EXPECT_GT(lift1, 0.04);
+}
+
 }  // namespace
 }  // namespace kt::sim
