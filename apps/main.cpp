@@ -136,8 +136,9 @@ int main(int argc, char** argv) {
                   "docs/session_truth.md, \"Foot lock\")");
   c_sim->add_flag("--leg-lock,!--no-leg-lock", simo.foot_lock_legs,
                   "with the foot lock, also move each foot by its own share through its knee and hip, so that both "
-                  "feet stay planted in double support (the default); --no-leg-lock: the root translation alone "
-                  "(session.foot_lock_legs; docs/session_truth.md, \"Leg lock\")");
+                  "feet stay planted in double support, and step out of the calibration pose instead of sliding (the "
+                  "default); --no-leg-lock: the root translation alone (session.foot_lock_legs; "
+                  "docs/session_truth.md, \"Leg lock\", \"Stepping transition\")");
   c_sim->add_option("--declared-height", simo.declared_height_m,
                     "m: the height the recording's header declares (default: the clip's)")
       ->check(CLI::NonNegativeNumber);

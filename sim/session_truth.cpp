@@ -630,7 +630,8 @@ const config::Schema<SessionOptions>& session_options_schema() {
                "so that its feet in stance do not slide (orientations and heights unchanged)")
           .add("foot_lock_legs", &O::foot_lock_legs,
                "with foot_lock: each leg's foot also moves by its own offset through the knee and hip (both feet "
-               "planted in double support); false: the root translation alone");
+               "planted in double support), and the feet step out of the calibration pose instead of sliding; "
+               "false: the root translation alone");
   return s;
 }
 

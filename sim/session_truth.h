@@ -180,7 +180,8 @@ struct SessionOptions {
   // moves both feet alike, so in double support half of their relative slide stays on each; a two-bone solution of
   // the leg (knee angle, then hip) moves each foot by its own smooth offset, which cancels its remaining slide in
   // stance and decays in swing (time constant 0.1 s). The feet keep the clip's orientations; the thighs and shanks
-  // rotate by a few degrees. false: the root translation alone (the lock before 2026-12-15).
+  // rotate by a few degrees. With a calibration pose the feet also step into the first clip's stance instead of
+  // sliding there ("Stepping transition"). false: the root translation alone (the lock before 2026-12-15).
   bool foot_lock_legs = true;
 };
 const config::Schema<SessionOptions>& session_options_schema();
