@@ -177,6 +177,7 @@ constexpr double kLockSigma = 0.030;            // s, the Gaussian low-pass (-3 
 constexpr double kLockPivotBand = 0.005;        // m, the soft minimum that picks a foot's lowest landmark
 constexpr double kStepMin = 0.01;               // m, a foot with less to go in the calibration transition slides
 constexpr double kStepFlex = 0.5;               // rad, the stepping thigh's forward turn at mid-step
+constexpr double kStepMinTransition = 1.5;      // s: a shorter transition slides (each step would take < 0.6 s)
 constexpr double kLegReturn = 0.10;             // s, a leg's offset decays with this time constant off the ground
 constexpr double kLegSigma = 0.015;             // s, the legs' low-pass (-3 dB at 8.8 Hz: a heel strike's stop)
 constexpr double kLegStencil = 2.5e-4;          // s, the central differences of the legs' rotations
@@ -745,7 +746,7 @@ SessionTruth::SessionTruth(std::vector<const KinematicSource*> clips, const Sess
   }
 
   const bool calibrate = options_.calibration_pose != "none";
-  if (calibrate && options_.foot_lock && options_.foot_lock_legs) {
+  if (calibrate && options_.foot_lock && options_.foot_lock_legs && options_.transition_s >= kStepMinTransition) {
     std::vector<int> foot;
     const int feet = foot_groups(m, floor, foot);
     auto legs = std::make_shared<SteppingLegs>();
@@ -1064,7 +1065,8 @@ void SessionTruth::step_feet(double u, std::vector<SegmentState>& out) const {
   // the foot up by ~4 cm at w = 0.3 and 0.7, ~11 cm at mid-step). Outside its
   // window a leg stands as the calibration pose (before) or the clip (after) has it, and since the calibration pose
   // stands at the clip root's horizontal start, its foot moves only by the pelvis's turn. A foot with less than
-  // kStepMin to go keeps the common blend.
+  // kStepMin to go keeps the common blend. Only for transitions of kStepMinTransition or more (the constructor):
+  // each step takes 0.4 of the transition, and a faster one would swing the leg at tens of rad/s.
   const model::SkeletonModel& m = model();
   const std::size_t n = static_cast<std::size_t>(m.segment_count());
   const double T = options_.transition_s;

@@ -115,6 +115,7 @@
 // (u in [0.1, 0.5] for the longer way, then [0.5, 0.9]; the way covered over w in [0.3, 0.7]) and is lifted by
 // turning the thigh forward and the shank back by 0.5 rad x 64 (w (1 - w))^3 about the thigh's lateral axis at
 // calibration (exact rates: a fixed axis), so the feet step to the clip's first stance instead of sliding there.
+// Only for transition_s >= 1.5 s (a faster step would swing the leg at tens of rad/s); shorter ones slide.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
