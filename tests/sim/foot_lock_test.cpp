@@ -442,6 +442,16 @@ TEST(LegLock, FeetStepThroughTheCalibrationTransition) {
   EXPECT_GT(slide0, 0.05);  // the case this is for: the blend drags a foot by centimetres
   EXPECT_LT(slide1, 0.025);
   EXPECT_GT(lift1, 0.04);
+  // A transition shorter than 1.5 s does not step (a step would take 0.4 of it): it slides as the blend does.
+  SessionOptions quick = stepping;
+  quick.transition_s = 0.5;
+  SessionOptions quick_sliding = quick;
+  quick_sliding.foot_lock_legs = false;
+  double slide2 = 0.0, slide3 = 0.0, lift2 = 0.0, lift3 = 0.0;
+  measure(SessionTruth(walk(), quick), slide2, lift2);
+  measure(SessionTruth(walk(), quick_sliding), slide3, lift3);
+  EXPECT_NEAR(slide2, slide3, 1e-9);
+  EXPECT_NEAR(lift2, lift3, 1e-9);
 }
 
 }  // namespace
