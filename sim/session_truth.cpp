@@ -287,7 +287,7 @@ LegPose leg_pose(const std::vector<SegmentState>& x, const LockLeg& leg, double 
 }
 
 void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quaterniond& d_thigh,
-               Quaterniond& d_shank, double* phi0_out = nullptr, bool fade = true) {
+               Quaterniond& d_shank, double* phi0_out = nullptr) {
   const Vector3d a = x.K - x.H, b = x.A - x.K, c = a + b, target = c + delta;
   const Vector3d n = (x.q_shank * leg.hinge_B).normalized();
   const Vector3d b_par = n.dot(b) * n, b_perp = b - b_par, nb = n.cross(b);
@@ -296,7 +296,7 @@ void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quat
   if (phi0_out != nullptr) *phi0_out = phi0;
   double beta = 0.0;
   const double flexion = leg.bend * phi0;  // > 0: the knee flexed the clip's usual way
-  if (M > 1e-9 && (flexion > 0.0 || !fade)) {
+  if (M > 1e-9 && flexion > 0.0) {
     // In y = 1 - cos(beta - phi0), computed so that a knee near straight (y -> 0) loses no precision (the rates are
     // differences of this solution, docs: rounding here is what they carry): y_orig = 1 - P / M = Q^2 / (M (M + P)),
     // the change dy = -(|target|^2 - |c|^2) / 2M with |target|^2 - |c|^2 = (2 c + delta) . delta, and the angle
@@ -311,7 +311,7 @@ void solve_leg(const LegPose& x, const LockLeg& leg, const Vector3d& delta, Quat
     y_eff = std::clamp(y_eff, 0.0, 2.0);
     // The branch that continues the clip's knee (beta = 0 at delta = 0), faded in over the first kKneeFade of
     // flexion (a quintic smoothstep, C2): a straight or hyperextended knee is not bent, only turned at the hip.
-    const double r = fade ? std::min(1.0, flexion / kKneeFade) : 1.0;
+    const double r = std::min(1.0, flexion / kKneeFade);
     beta = (phi0 - leg.bend * 2.0 * std::asin(std::sqrt(0.5 * y_eff))) * r * r * r * (10.0 - 15.0 * r + 6.0 * r * r);
   }
   const Quaterniond knee(Eigen::AngleAxisd(beta, n));
@@ -381,14 +381,14 @@ int foot_groups(const model::SkeletonModel& m, const std::vector<model::Landmark
 // (below 1e-9 rad/s), rounding 1e-16 / h^2 ~ 2e-9 rad/s^2. Positions are the caller's (propagate_chain after all
 // legs: every leg reads its own segments only).
 void offset_leg(std::vector<SegmentState>& out, const LockLeg& leg, const Vector3d& dd, const Vector3d& dv,
-                const Vector3d& da, bool fade) {
+                const Vector3d& da) {
   const double h = kLegStencil;
   constexpr double kOffsets[4] = {-2.0, -1.0, 1.0, 2.0};
   Quaterniond rot[2], at[4][2];
-  solve_leg(leg_pose(out, leg), leg, dd, rot[0], rot[1], nullptr, fade);
+  solve_leg(leg_pose(out, leg), leg, dd, rot[0], rot[1]);
   for (int k = 0; k < 4; ++k) {
     const double tau = kOffsets[k] * h;
-    solve_leg(leg_pose(out, leg, tau), leg, dd + dv * tau + 0.5 * da * tau * tau, at[k][0], at[k][1], nullptr, fade);
+    solve_leg(leg_pose(out, leg, tau), leg, dd + dv * tau + 0.5 * da * tau * tau, at[k][0], at[k][1]);
   }
   Vector3d omega[2], alpha[2];
   for (int i = 0; i < 2; ++i) {
@@ -543,7 +543,7 @@ class FootLockedClip final : public KinematicSource {
     Vector3d dd, dv, da;
     for (const LockLeg& leg : legs_) {
       leg.delta.at(t_s, dd, dv, da);
-      offset_leg(out, leg, dd, dv, da, true);
+      offset_leg(out, leg, dd, dv, da);
     }
     const model::SkeletonModel& m = clip_.model();
     propagate_chain(m, out);
