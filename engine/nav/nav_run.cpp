@@ -565,6 +565,9 @@ NavRunResult run_navigation(const NavRunOptions& o) {
     c.gate_probability = 0.0;  // a stance is a constraint, not an outlier candidate
     c.prefix = "zupt";
     c.file = o.config_path.empty() ? std::string("(--zupt)") : o.config_path;
+    // The magnetometer reference's direction: that of a magnetometer alignment (-declination in NWU), if any.
+    zupt_params.mag_direction_known = params.use_magnetometer;
+    zupt_params.mag_direction_rad = -params.declination_deg * std::numbers::pi / 180.0;
     aiding.add(c, std::make_unique<ZuptModule>(zupt_params));
     streams.push_back(std::move(zs));
 #else

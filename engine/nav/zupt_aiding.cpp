@@ -228,13 +228,15 @@ void ZuptModule::learn(double norm, double dip, double psi) {
   const bool configured = params_.mag_reference_norm > 0.0;
   const double rn = configured ? mem_.ref_norm : median(n);
   const double rd = configured ? mem_.ref_dip : median(dp);
-  // The direction: that of the oldest candidate (the heading has drifted least since the alignment there); its
-  // agreement with the others is tested below.
-  const double rp = ps.front();
+  // The direction: the magnetometer alignment's when known (ZuptParams::mag_reference_direction), else that of the
+  // oldest candidate (the heading has drifted least since the alignment there), whose agreement with the others is
+  // tested below.
+  const bool known = params_.mag_direction_known && params_.mag_reference_direction == "alignment";
+  const double rp = known ? params_.mag_direction_rad : ps.front();
   for (int i = 0; i < K; ++i) {
     if (std::abs(n[i] / rn - 1.0) > params_.mag_norm_tolerance) return;
     if (std::abs(dp[i] - rd) > params_.mag_dip_tolerance_deg * kDeg) return;
-    if (std::abs(wrap(ps[i] - rp)) > 3.0 * params_.mag_sigma_deg * kDeg) return;
+    if (!known && std::abs(wrap(ps[i] - rp)) > 3.0 * params_.mag_sigma_deg * kDeg) return;
   }
   mem_.ref_known = 1.0;
   mem_.ref_norm = rn;

@@ -46,9 +46,9 @@
 //              Reference: configured (mag_reference_norm, mag_reference_dip_deg) or learnt as the median of the first
 //              mag_learn_stances stance phases that agree with each other (norm within mag_norm_tolerance, dip within
 //              mag_dip_tolerance_deg, direction within 3 mag_sigma_deg); psi_ref, the field's horizontal direction
-//              in G, is taken from the oldest of those agreeing stances (the absolute heading comes from the
-//              alignment: nav.use_magnetometer with nav.declination_deg, so psi_ref = -declination up to the
-//              alignment's error).
+//              in G: with mag_reference_direction "alignment" (default) and a magnetometer alignment
+//              (nav.use_magnetometer, ZuptParams::mag_direction_known) -declination, the direction the alignment gave
+//              the field (the direction test is then skipped); else the oldest of those agreeing stances.
 //   hdr        heuristic drift reduction (zupt.hdr): the heading of the sensor at consecutive stance ends,
 //              d = wrap(psi_prev - psi_now); when |d| < hdr_threshold_deg (a straight step) and the stances are at
 //              most hdr_max_interval_s apart: r = d, H = u^T, R = hdr_sigma^2 (psi_prev taken as a constant: the

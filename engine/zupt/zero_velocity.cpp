@@ -129,6 +129,10 @@ const config::Schema<ZuptParams>& zupt_schema() {
                "reference dip (positive down), with mag_reference_norm > 0", {-90.0, 90.0})
           .add("mag_learn_stances", &P::mag_learn_stances, "1",
                "consistent stance phases whose median is the learnt reference", {1, 64})
+          .add("mag_reference_direction", &P::mag_reference_direction,
+               "the reference field's horizontal direction: alignment (that of a magnetometer alignment, "
+               "-declination) or learn (the oldest of the first agreeing stances)",
+               {"alignment", "learn"})
           .add("still_bias", &P::still_bias, "gyro bias from long stillness (a still detector on the stance)")
           .add("still_min_s", &P::still_min_s, "s", "stance duration before the first still block", {0.0, 600.0})
           .add("still_block_s", &P::still_block_s, "s", "one bias measurement per block of this length",

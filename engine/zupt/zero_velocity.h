@@ -114,6 +114,15 @@ struct ZuptParams {
   double mag_reference_norm = 0.0;      // magnetometer unit (uT for a recording): 0 = learn it (with the dip)
   double mag_reference_dip_deg = 0.0;   // deg, positive down: used when mag_reference_norm > 0
   int mag_learn_stances = 3;            // stance phases whose median gives the learnt reference (consistent ones)
+  // The reference's horizontal direction: "alignment" (default): when the navigator's heading was aligned on the
+  // magnetometer (nav.use_magnetometer), the direction that alignment gave the field, -declination in NWU, so that a
+  // heading error the filter makes before the first stances (a step right after the alignment) is pulled back
+  // instead of being learnt; "learn": the oldest of the first agreeing stances (the behaviour before 2026-12-15).
+  std::string mag_reference_direction = "alignment";
+  // Set by the navigator (engine/nav/nav_run.cpp), not read from the file: the direction "alignment" stands for
+  // (rad, NWU), when known.
+  bool mag_direction_known = false;
+  double mag_direction_rad = 0.0;
   // (2) Gyro bias from long stillness: a still detector on top of the ZUPT detector. Inside a stance phase that has
   // lasted still_min_s, every block of still_block_s whose gyro and accelerometer scatter stay below the limits
   // gives one bias measurement (the block's mean rate), gated against the filter's bias (chi^2, 3 dof) and limited

@@ -343,6 +343,34 @@ TEST(FootHeading, StanceMagnetometerKeepsTheHeadingThatAGyroBiasDriftLoses) {
   EXPECT_GT(err_without / dist, 0.05);
 }
 
+// A heading error made before the first stances (here a z gyro bias step of 0.008 rad/s right after the static
+// start, ~0.5 deg per stride until the magnetometer updates begin): with the reference's direction learnt from the
+// first stances it inherits that error and the updates then hold the heading there; with the direction of the
+// magnetometer alignment (what `kinetrack navigate` sets with nav.use_magnetometer) they pull it back. Measured
+// (printed): 1.31 deg learnt, 0.25 deg with the alignment's direction; bounds at half the first and ~2.4x the second.
+// (A 0.02 rad/s step loses both, 57-58 deg: faster than the stance updates can follow.)
+TEST(FootHeading, AlignmentDirectionPullsBackAnErrorMadeBeforeTheFirstStances) {
+  test::FootGait g = drifting_straight_walk();
+  g.gyr_bias_change = Eigen::Vector3d(0.0, 0.0, 0.008);
+  std::vector<ImuSample> imu;
+  std::vector<test::MotionTruth> truth;
+  g.generate(imu, truth);
+  zupt::ZuptParams learnt;
+  learnt.mag_reference_direction = "learn";
+  zupt::ZuptParams aligned;
+  aligned.mag_direction_known = true;
+  aligned.mag_direction_rad = std::atan2(test::FootGait::kField_G.y(), test::FootGait::kField_G.x());
+  const FootRun a = run_foot(imu, learnt), b = run_foot(imu, aligned);
+  ASSERT_FALSE(a.sol.empty());
+  ASSERT_FALSE(b.sol.empty());
+  const double ea = final_heading_error(a, truth), eb = final_heading_error(b, truth);
+  std::printf("heading error at the end: learnt reference %.2f deg, alignment's direction %.2f deg\n", ea / kDeg,
+              eb / kDeg);
+  EXPECT_GT(ea, 2.0 * eb);
+  EXPECT_LT(eb, 0.6 * kDeg);
+  EXPECT_GT(ea, 0.65 * kDeg);
+}
+
 TEST(FootHeading, DisturbedStanceFieldIsRejectedAndCounted) {
   // Strides 20-35 stand on a steel floor: +9 uT west and +6 uT down (the office floor's 10 uT at foot height):
   // the field's heading turns by atan(9 / 20) = 24 deg and its norm grows 4 %, its dip by 6 deg.
